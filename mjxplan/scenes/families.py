@@ -1,0 +1,161 @@
+"""Built-in scene families: the seed study's cleaning robot and MPNet's benchmarks."""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..scene import Geom, Obstacle, Robot, Scene, box, yaw_quat
+from ..spaces import Space
+from . import register_family
+
+
+def _p(default, help: str):
+    return field(default=default, metadata={"help": help})
+
+
+def _meta(family, seed: int) -> dict:
+    return {"family": family.family_name, "params": asdict(family), "seed": int(seed)}
+
+
+def _check_positive(family, *names):
+    for n in names:
+        if getattr(family, n) <= 0:
+            raise ValueError(f"scene family {family.family_name!r}: {n} must be positive, got {getattr(family, n)}")
+
+
+@register_family("cleaning_robot")
+@dataclass(frozen=True)
+class CleaningRobot:
+    """The seed study: an SE2 box robot in a walled room among floor seats."""
+
+    room: float = _p(10.0, "side of the square room (m)")
+    seats_min: int = _p(4, "fewest floor seats")
+    seats_max: int = _p(10, "most floor seats (obstacle slots are padded to this)")
+    seat_size: float = _p(0.5, "side of a square seat (m)")
+    robot_length: float = _p(0.6, "robot length along its heading (m)")
+    robot_width: float = _p(0.4, "robot width (m)")
+    wall_thickness: float = _p(0.1, "wall thickness (m)")
+
+    def __post_init__(self):
+        _check_positive(self, "room", "seat_size", "robot_length", "robot_width", "wall_thickness")
+        if not 0 <= self.seats_min <= self.seats_max:
+            raise ValueError(f"scene family 'cleaning_robot': need 0 <= seats_min <= seats_max, "
+                             f"got {self.seats_min}, {self.seats_max}")
+
+    def sample(self, seed: int) -> Scene:
+        rng = np.random.default_rng(seed)
+        L, t, h = self.room, self.wall_thickness, 0.3
+        walls = [
+            Obstacle("wall_south", (box((L / 2 + t, t / 2, h)),), pos=(L / 2, -t / 2, h)),
+            Obstacle("wall_north", (box((L / 2 + t, t / 2, h)),), pos=(L / 2, L + t / 2, h)),
+            Obstacle("wall_west", (box((t / 2, L / 2, h)),), pos=(-t / 2, L / 2, h)),
+            Obstacle("wall_east", (box((t / 2, L / 2, h)),), pos=(L + t / 2, L / 2, h)),
+        ]
+        n = int(rng.integers(self.seats_min, self.seats_max + 1))
+        s = self.seat_size / 2
+        seats = []
+        for i in range(self.seats_max):
+            x, y = rng.uniform(1.0, L - 1.0, 2)
+            yaw = rng.uniform(-np.pi, np.pi)
+            seats.append(Obstacle(f"seat{i}", (box((s, s, s)),), pos=(x, y, s), quat=yaw_quat(yaw), active=i < n))
+        robot = Robot("cleaner", geoms=(box((self.robot_length / 2, self.robot_width / 2, 0.1)),), mobile="SE2",
+                      base_pos=(0, 0, 0.1))
+        space = Space("SE2", (0.0, 0.0), (L, L))
+        return Scene(f"cleaning_robot_{seed}", robot, walls + seats, space, (-t, -t, 0.0), (L + t, L + t, 1.0),
+                     meta=_meta(self, seed))
+
+
+def _s2d_centres() -> np.ndarray:
+    """20 candidate block centres spread over the 40 x 40 workspace."""
+    xs, ys = np.array([-15.0, -7.5, 0.0, 7.5, 15.0]), np.array([-13.5, -4.5, 4.5, 13.5])
+    return np.array([(x, y) for y in ys for x in xs])
+
+
+def _point_robot(dim: int, radius: float) -> Robot:
+    return Robot("point", geoms=(Geom("sphere", (radius,)),), mobile="R2" if dim == 2 else "R3")
+
+
+@register_family("s2d")
+@dataclass(frozen=True)
+class Simple2D:
+    """MPNet's simple 2D: a point among 7 blocks at 7 of 20 candidate centres."""
+
+    size: float = _p(40.0, "side of the square workspace centred at the origin")
+    blocks: int = _p(7, "number of blocks")
+    block_size: float = _p(5.0, "side of a square block")
+    robot_radius: float = _p(0.01, "radius of the point robot (a tiny sphere)")
+
+    def __post_init__(self):
+        _check_positive(self, "size", "block_size", "robot_radius")
+        if not 0 <= self.blocks <= 20:
+            raise ValueError(f"scene family 's2d': blocks must be in 0..20, got {self.blocks}")
+
+    def sample(self, seed: int) -> Scene:
+        rng = np.random.default_rng(seed)
+        centres = _s2d_centres() * (self.size / 40.0)
+        pick = np.sort(rng.choice(len(centres), self.blocks, replace=False))
+        b = self.block_size / 2
+        obstacles = [Obstacle(f"block{i}", (box((b, b, 1.0)),), pos=(*centres[c], 0.0)) for i, c in enumerate(pick)]
+        h = self.size / 2
+        space = Space("Rn", (-h, -h), (h, h), ("x", "y"))
+        return Scene(f"s2d_{seed}", _point_robot(2, self.robot_radius), obstacles, space, (-h, -h, -1.0),
+                     (h, h, 1.0), meta={**_meta(self, seed), "centres": pick.tolist()})
+
+
+@register_family("c3d")
+@dataclass(frozen=True)
+class Complex3D:
+    """MPNet's complex 3D: a point among boxes of mixed sizes at random positions."""
+
+    size: float = _p(40.0, "side of the cubic workspace centred at the origin")
+    boxes: int = _p(10, "number of boxes")
+    half_min: float = _p(1.5, "smallest half extent of a box")
+    half_max: float = _p(5.0, "largest half extent of a box")
+    robot_radius: float = _p(0.01, "radius of the point robot (a tiny sphere)")
+
+    def __post_init__(self):
+        _check_positive(self, "size", "boxes", "half_min", "robot_radius")
+        if self.half_max < self.half_min:
+            raise ValueError("scene family 'c3d': half_max must be >= half_min")
+
+    def sample(self, seed: int) -> Scene:
+        rng = np.random.default_rng(seed)
+        h = self.size / 2
+        obstacles = []
+        for i in range(self.boxes):
+            half = rng.uniform(self.half_min, self.half_max, 3)
+            pos = rng.uniform(-h + 5, h - 5, 3)
+            obstacles.append(Obstacle(f"box{i}", (box(half),), pos=pos))
+        space = Space("Rn", (-h,) * 3, (h,) * 3, ("x", "y", "z"))
+        return Scene(f"c3d_{seed}", _point_robot(3, self.robot_radius), obstacles, space, (-h,) * 3, (h,) * 3,
+                     meta=_meta(self, seed))
+
+
+@register_family("rigid2d")
+@dataclass(frozen=True)
+class Rigid2D:
+    """An SE2 rigid body (L-shape or bar) among 7 blocks, like MPNet's rigid-body case."""
+
+    size: float = _p(40.0, "side of the square workspace centred at the origin")
+    blocks: int = _p(7, "number of blocks (at candidate centres, as s2d)")
+    block_size: float = _p(5.0, "side of a square block")
+    shape: str = _p("L", "robot shape: 'L' or 'bar'")
+    arm: float = _p(4.0, "length of the bar / of each arm of the L")
+    thickness: float = _p(1.0, "thickness of the robot")
+
+    def __post_init__(self):
+        _check_positive(self, "size", "block_size", "arm", "thickness")
+        if self.shape not in ("L", "bar"):
+            raise ValueError(f"scene family 'rigid2d': shape must be 'L' or 'bar', got {self.shape!r}")
+
+    def sample(self, seed: int) -> Scene:
+        base = Simple2D(self.size, self.blocks, self.block_size).sample(seed)
+        a, t = self.arm / 2, self.thickness / 2
+        geoms = [box((a, t, 0.5), pos=(a - t, 0, 0))]
+        if self.shape == "L":
+            geoms.append(box((t, a, 0.5), pos=(0, a - t, 0)))
+        robot = Robot(f"rigid_{self.shape}", geoms=tuple(geoms), mobile="SE2")
+        h = self.size / 2
+        return Scene(f"rigid2d_{seed}", robot, base.obstacles, Space("SE2", (-h, -h), (h, h)), base.bounds_low,
+                     base.bounds_high, meta={**_meta(self, seed), "centres": base.meta["centres"]})

@@ -1,0 +1,280 @@
+"""Validity checking: single states on MuJoCo's C collision, batches on C or MJX.
+
+A state is valid when it is finite, inside the space's bounds, and no robot
+geom is closer than `margin` to an obstacle (or, with self-collision, to
+another link of the same robot). Both backends answer that same question:
+
+* ``cpu``: a model holding `copies` robot instances; one `mj_kinematics` +
+  `mj_collision` call checks `copies` states, which amortises the Python
+  overhead that dominates a per-state loop. Fastest on the CPU.
+* ``mjx``: `jit(vmap(...))` over states and over environments of one family
+  (their per-environment fields are traced arguments, so one compilation
+  serves every environment). Fastest on a GPU.
+
+Motions are checked at the states `interpolate(q0, q1, k/n)`, k = 0..n, with
+n = ceil(distance / (resolution * max_extent)): `resolution` is a fraction
+of the space's extent, as OMPL's `setStateValidityCheckingResolution`.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import warnings
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from .compile import Compiled, compile_scene
+from .scene import Scene
+
+log = logging.getLogger("mjxplan")
+DEFAULT_RESOLUTION = 0.005
+DEFAULT_COPIES = 64
+
+
+def default_backend() -> str:
+    import jax
+
+    return "cpu" if jax.default_backend() == "cpu" else "mjx"
+
+
+def motion_steps(space, q0: np.ndarray, q1: np.ndarray, resolution: float) -> np.ndarray:
+    """Number of segments n per motion (at least 1)."""
+    if resolution <= 0:
+        raise ValueError(f"resolution must be positive, got {resolution}")
+    d = np.asarray(space.distance(np.asarray(q0), np.asarray(q1)))
+    return np.maximum(1, np.ceil(d / (resolution * space.max_extent))).astype(np.int64)
+
+
+def motion_states(space, q0: np.ndarray, q1: np.ndarray, resolution: float):
+    """All states to check for a batch of motions: (states [S, d], owner [S])."""
+    q0, q1 = np.atleast_2d(q0), np.atleast_2d(q1)
+    n = motion_steps(space, q0, q1, resolution)
+    owner = np.repeat(np.arange(len(n)), n + 1)
+    start = np.concatenate([[0], np.cumsum(n + 1)[:-1]])
+    k = np.arange(len(owner)) - start[owner]
+    t = k / n[owner]
+    return space.interpolate(q0[owner], q1[owner], t), owner
+
+
+def _all_by_owner(ok: np.ndarray, owner: np.ndarray, count: int) -> np.ndarray:
+    bad = np.zeros(count, dtype=bool)
+    bad[owner[~ok]] = True
+    return ~bad
+
+
+class Checker:
+    """Validity of states, motions and paths in one scene.
+
+    `valid`, `motions_valid` and `paths_valid` take numpy batches; the
+    backend is "cpu" (multi-copy C collision), "mjx", or "auto" (cpu on the
+    CPU JAX platform, mjx on an accelerator). `valid_one` is the hot single
+    state call for OMPL callbacks.
+    """
+
+    def __init__(self, scene: Scene, margin: float = 0.0, backend: str = "auto", copies: int = DEFAULT_COPIES):
+        if backend not in ("auto", "cpu", "mjx"):
+            raise ValueError(f"unknown checker backend {backend!r}; valid: auto, cpu, mjx")
+        self.scene, self.space, self.margin = scene, scene.space, float(margin)
+        self.backend = default_backend() if backend == "auto" else backend
+        self.single = compile_scene(scene, copies=1, margin=margin)
+        self._single_data = mujoco.MjData(self.single.model)
+        self._adr1 = self.single.qpos_adr[0]
+        self._multi: Compiled | None = None
+        self._copies = copies
+        self._mjx: "BatchChecker | None" = None
+        self.checks = 0  # states checked, for statistics
+
+    # -- single state (hot path) ------------------------------------------
+    def valid_one(self, q) -> bool:
+        q = np.asarray(q, dtype=float)
+        self.checks += 1
+        if not self.space.in_bounds(q):
+            return False
+        m, d = self.single.model, self._single_data
+        d.qpos[self._adr1] = self.single.to_qpos(q)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        return d.ncon == 0
+
+    # -- batches -----------------------------------------------------------
+    def valid(self, q) -> np.ndarray:
+        """bool[B] for states q[B, d]."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        if q.shape[-1] != self.space.dim:
+            raise ValueError(f"states have dimension {q.shape[-1]}, the {self.space.kind} space has {self.space.dim}")
+        self.checks += len(q)
+        if self.backend == "mjx":
+            return self.mjx.valid(np.zeros(len(q), dtype=np.int32), q)
+        return self._cpu_valid(q)
+
+    def _cpu_valid(self, q: np.ndarray) -> np.ndarray:
+        if self._multi is None:
+            self._multi = compile_scene(self.scene, copies=self._copies, margin=self.margin)
+            self._multi_data = mujoco.MjData(self._multi.model)
+        c, m, d = self._multi, self._multi.model, self._multi_data
+        out = self.space.in_bounds(q)
+        idx = np.flatnonzero(out)
+        qp = c.to_qpos(q[idx])
+        K = c.copies
+        for s in range(0, len(idx), K):
+            n = min(K, len(idx) - s)
+            d.qpos[c.qpos_adr[:n].ravel()] = qp[s:s + n].ravel()
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_collision(m, d)
+            if d.ncon:
+                copy = c.geom_copy[d.contact.geom[: d.ncon]].max(axis=1)
+                hit = np.unique(copy[(copy >= 0) & (copy < n)])
+                out[idx[s + hit]] = False
+        return out
+
+    def motions_valid(self, q0, q1, resolution: float = DEFAULT_RESOLUTION) -> np.ndarray:
+        """bool[B]: is the straight motion q0[b] -> q1[b] valid at every checked state."""
+        q0, q1 = np.atleast_2d(q0), np.atleast_2d(q1)
+        states, owner = motion_states(self.space, q0, q1, resolution)
+        return _all_by_owner(self.valid(states), owner, len(q0))
+
+    def paths_valid(self, paths, lengths, resolution: float = DEFAULT_RESOLUTION) -> np.ndarray:
+        """bool[B] for padded paths[B, T, d] with lengths[B] waypoints each."""
+        paths, lengths = np.asarray(paths, dtype=float), np.asarray(lengths, dtype=np.int64)
+        b, t = np.nonzero(np.arange(paths.shape[1] - 1)[None, :] < (lengths[:, None] - 1))
+        ok = np.ones(len(paths), dtype=bool)
+        single = lengths == 1
+        if single.any():
+            ok[single] = self.valid(paths[single, 0])
+        if len(b):
+            seg_ok = self.motions_valid(paths[b, t], paths[b, t + 1], resolution)
+            ok &= _all_by_owner(seg_ok, b, len(paths))
+        ok &= lengths >= 1
+        return ok
+
+    @property
+    def mjx(self) -> "BatchChecker":
+        if self._mjx is None:
+            self._mjx = BatchChecker([self.scene], margin=self.margin)
+        return self._mjx
+
+
+class _EnvFields(NamedTuple):
+    """Per-environment model fields, traced so that one jit serves a family."""
+
+    geom_size: np.ndarray
+    geom_rbound: np.ndarray
+    geom_aabb: np.ndarray
+    mocap_pos: np.ndarray
+    mocap_quat: np.ndarray
+
+
+def _env_fields(model: mujoco.MjModel) -> _EnvFields:
+    mocap = np.argsort(model.body_mocapid[model.body_mocapid >= 0])
+    bodies = np.flatnonzero(model.body_mocapid >= 0)[mocap]
+    return _EnvFields(model.geom_size.copy(), model.geom_rbound.copy(), model.geom_aabb.copy(),
+                      model.body_pos[bodies].copy(), model.body_quat[bodies].copy())
+
+
+_MJX_CACHE: dict = {}  # structure key -> (mjx model, jitted fn); shared by every checker
+TRACES = {"count": 0}  # how often the MJX validity function was traced (tests use it)
+
+
+def _quiet_mjx():
+    """Import MJX without its warnings about the optional Warp backend."""
+    logging.getLogger("absl").setLevel(logging.ERROR)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        import io
+        import contextlib
+
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            from mujoco import mjx
+    return mjx
+
+
+def _mjx_function(compiled: Compiled, margin: float):
+    key = (compiled.structure, margin)
+    if key in _MJX_CACHE:
+        return _MJX_CACHE[key]
+    import jax
+    import jax.numpy as jnp
+
+    mjx = _quiet_mjx()
+    mx = mjx.put_model(compiled.model)
+    d0 = mjx.make_data(mx)
+    adr = jnp.asarray(compiled.qpos_adr[0])
+    qpos0 = jnp.asarray(compiled.model.qpos0)
+    space = compiled.space
+    low, high = jnp.asarray(space.low), jnp.asarray(space.high)
+
+    def one(fields: _EnvFields, q):
+        TRACES["count"] += 1
+        m = mx.replace(geom_size=fields.geom_size, geom_rbound=fields.geom_rbound)
+        qpos = qpos0.at[adr].set(compiled.to_qpos(q).astype(qpos0.dtype))
+        d = d0.replace(qpos=qpos, mocap_pos=fields.mocap_pos, mocap_quat=fields.mocap_quat)
+        d = mjx.kinematics(m, d)
+        d = mjx.collision(m, d)
+        dist = d._impl.contact.dist if hasattr(d, "_impl") else d.contact.dist
+        free = jnp.all(dist >= margin) if dist.size else jnp.bool_(True)
+        pos = q[: space.npos]
+        inside = jnp.all((pos >= low) & (pos <= high)) & jnp.all(jnp.isfinite(q))
+        return free & inside
+
+    def batch(fields, env, q):
+        per = jax.tree.map(lambda a: a[env], fields)
+        return jax.vmap(one)(per, q)
+
+    fn = jax.jit(batch)
+    _MJX_CACHE[key] = (mx, fn)
+    return _MJX_CACHE[key]
+
+
+class BatchChecker:
+    """MJX validity over many environments of one family (one structure).
+
+    `valid(env[B], q[B, d])` checks state q[b] in environment env[b]; all
+    environments share one jitted function, so adding environments never
+    recompiles. Batches are padded to powers of two to bound the number of
+    distinct shapes.
+    """
+
+    def __init__(self, scenes: list[Scene], margin: float = 0.0, chunk: int = 1 << 16):
+        import jax
+        import jax.numpy as jnp
+
+        if not scenes:
+            raise ValueError("BatchChecker needs at least one scene")
+        compiled = [compile_scene(s, copies=1, margin=margin) for s in scenes]
+        keys = {c.structure for c in compiled}
+        if len(keys) != 1:
+            raise ValueError("scenes of one BatchChecker must share one structure (one family, padded slots)")
+        self.space, self.margin, self.chunk = scenes[0].space, float(margin), chunk
+        self.compiled = compiled[0]
+        _, self._fn = _mjx_function(compiled[0], self.margin)
+        fields = [_env_fields(c.model) for c in compiled]
+        self.fields = jax.tree.map(lambda *a: jnp.asarray(np.stack(a)), *fields)
+        self.checks = 0
+
+    def valid(self, env, q) -> np.ndarray:
+        import jax.numpy as jnp
+
+        env = np.asarray(env, dtype=np.int32).reshape(-1)
+        q = np.atleast_2d(np.asarray(q, dtype=np.float32))
+        n = len(q)
+        self.checks += n
+        out = np.empty(n, dtype=bool)
+        for s in range(0, n, self.chunk):
+            e, qq = env[s:s + self.chunk], q[s:s + self.chunk]
+            m = len(qq)
+            size = 1 << max(0, int(np.ceil(np.log2(max(m, 1)))))
+            if size > m:
+                e = np.concatenate([e, np.zeros(size - m, dtype=np.int32)])
+                qq = np.concatenate([qq, np.repeat(qq[:1], size - m, axis=0)])
+            out[s:s + m] = np.asarray(self._fn(self.fields, jnp.asarray(e), jnp.asarray(qq)))[:m]
+        return out
+
+    def valid_jax(self, env, q):
+        """The jitted core on device arrays (no padding, no host transfer)."""
+        return self._fn(self.fields, env, q)
+
+
+def silence_jax_cpu_warnings() -> None:
+    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
