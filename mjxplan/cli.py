@@ -1,0 +1,60 @@
+"""The `mjxplan` command: one subcommand per step, each a thin wrapper.
+
+Subcommands live in `mjxplan/commands/<name>.py`, each with a
+`register(subparsers)` that adds its parser and sets `func`. The library
+functions they call are the notebook API; this module only parses.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import pkgutil
+import sys
+
+os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__, commands
+
+    parser = argparse.ArgumentParser(
+        prog="mjxplan",
+        description="Datasets for learning-based motion planning, MPNet, and Kautham taskfiles on MuJoCo/MJX + OMPL.")
+    parser.add_argument("--version", action="version", version=f"mjxplan {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log details (INFO level)")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: getattr(
+            importlib.import_module(f"{commands.__name__}.{m.name}"), "ORDER", 50)):
+        importlib.import_module(f"{commands.__name__}.{info.name}").register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    import logging
+
+    from .errors import UserError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        rc = args.func(args)
+    except UserError as e:
+        print(f"mjxplan {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"mjxplan {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return int(rc or 0)
+
+
+def run() -> None:  # console-script entry point
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    run()
