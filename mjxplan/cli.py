@@ -1,5 +1,8 @@
 """The `mjxplan` command: one subcommand per step, each a thin wrapper.
 
+Commands that take `KEY=VALUE` overrides name their positional `overrides`;
+such tokens are accepted anywhere on the line.
+
 Subcommands live in `mjxplan/commands/<name>.py`, each with a
 `register(subparsers)` that adds its parser and sets `func`. The library
 functions they call are the notebook API; this module only parses.
@@ -36,7 +39,13 @@ def main(argv: list[str] | None = None) -> int:
     from .errors import UserError
 
     parser = build_parser()
-    args = parser.parse_args(argv)
+    # KEY=VALUE overrides may come before or after options: collect the strays
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        if hasattr(args, "overrides") and all("=" in x and not x.startswith("-") for x in extra):
+            args.overrides = list(args.overrides or []) + extra
+        else:
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
     if not getattr(args, "func", None):
         parser.print_help()

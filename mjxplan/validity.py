@@ -1,8 +1,8 @@
 """Validity checking: single states on MuJoCo's C collision, batches on C or MJX.
 
 A state is valid when it is finite, inside the space's bounds, and no robot
-geom is closer than `margin` to an obstacle (or, with self-collision, to
-another link of the same robot). Both backends answer that same question:
+geom, inflated by `margin` (see compile.py), touches an obstacle (or, with
+self-collision, another link of the same robot). Both backends answer that same question:
 
 * ``cpu``: a model holding `copies` robot instances; one `mj_kinematics` +
   `mj_collision` call checks `copies` states, which amortises the Python
@@ -213,7 +213,7 @@ def _mjx_function(compiled: Compiled, margin: float):
         d = mjx.kinematics(m, d)
         d = mjx.collision(m, d)
         dist = d._impl.contact.dist if hasattr(d, "_impl") else d.contact.dist
-        free = jnp.all(dist >= margin) if dist.size else jnp.bool_(True)
+        free = jnp.all(dist >= 0.0) if dist.size else jnp.bool_(True)
         pos = q[: space.npos]
         inside = jnp.all((pos >= low) & (pos <= high)) & jnp.all(jnp.isfinite(q))
         return free & inside

@@ -13,6 +13,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable
 
+from ..errors import UserError
+
 FAMILIES: dict[str, type] = {}
 
 
@@ -32,7 +34,7 @@ def family_params(name: str) -> list[dataclasses.Field]:
 def get_family(name: str) -> type:
     _load_builtin()
     if name not in FAMILIES:
-        raise ValueError(f"unknown scene family {name!r}; valid: {', '.join(sorted(FAMILIES))}")
+        raise UserError(f"unknown scene family {name!r}; valid: {', '.join(sorted(FAMILIES))}")
     return FAMILIES[name]
 
 
@@ -41,8 +43,11 @@ def make_family(name: str, **params):
     valid = {f.name for f in dataclasses.fields(cls)}
     for k in params:
         if k not in valid:
-            raise ValueError(f"scene family {name!r} has no parameter {k!r}; valid: {', '.join(sorted(valid))}")
-    return cls(**params)
+            raise UserError(f"scene family {name!r} has no parameter {k!r}; valid: {', '.join(sorted(valid))}")
+    try:
+        return cls(**params)
+    except (TypeError, ValueError) as e:
+        raise UserError(f"scene family {name!r}: {e}") from None
 
 
 def _load_builtin() -> None:
