@@ -2,6 +2,8 @@
 
     register("name", MyEncoder)          # a class with encode(dataset, out_dir, **options)
     get_encoder("mpnet")                 # by name, dotted path "pkg.mod:Class", or entry point
+    encode(dataset, "mpnet", out, **options)       # run an encoder
+    decode(dataset, env, path, out)      # a Kautham taskfile (+ problem XML) for a path
 """
 from __future__ import annotations
 
@@ -53,3 +55,18 @@ def get_encoder(name: str) -> type:
         except (ImportError, AttributeError) as e:
             raise UserError(f"cannot load codec {name!r}: {e}") from None
     raise UserError(f"unknown codec {name!r}; valid: {', '.join(encoder_names())}")
+
+
+def encode(dataset, fmt: str, out, **options):
+    """Encode a dataset (directory or Dataset) with the encoder `fmt`; returns its output."""
+    from ..dataset import Dataset
+
+    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    return get_encoder(fmt)().encode(ds, out, **options)
+
+
+def decode(dataset, env, path, out, **options):
+    """A Kautham taskfile for a stored or planned path of an environment (see codecs.taskfile.decode)."""
+    from .taskfile import decode as _decode
+
+    return _decode(dataset, env, path, out, **options)
