@@ -1,0 +1,561 @@
+"""Kautham taskfiles: write a scene and a path, read them back, decode datasets.
+
+A taskfile (the seed tool's Fig. 2, and what Kautham's planner GUI saves and
+loads, `PlannerWidget::saveDataOMPL` / `taskmotionPathLoad`):
+
+    <Task name="PROBLEM.xml">
+      <Initialstate>
+        <Object object="NAME"> x y z wx wy wz theta </Object>    one per active obstacle
+      </Initialstate>
+      <Transit>
+        <Conf> x y z qx qy qz qw </Conf>                          one per waypoint
+      </Transit>
+      <Transfer object="I" robot="0" link="0"> <Conf>...</Conf> </Transfer>   (optional)
+    </Task>
+
+A `<Conf>` holds, for each robot, x y z qx qy qz qw when its base moves
+(Kautham's SE3 coordinates: the base's world pose, quaternion normalised on
+reading) and then its joint values. Here a mobile base's pose is the pose of
+the robot's body frame, so `base_quat` (and the base height of R2 / SE2
+robots) is part of it; a fixed-base robot writes only its joints.
+
+Obstacle poses come in two styles:
+* ``style="seed"`` (default): object = the obstacle's name, pose = position
+  plus axis-angle (wx wy wz theta), the convention of Kautham problem files'
+  `<Home>` and of the seed tool's taskfiles;
+* ``style="kautham"``: object = the obstacle's index in the problem file
+  (the scene's active obstacles, in order), pose = position plus quaternion
+  qx qy qz qw: Kautham's GUI reads the object attribute with `stoi` and the
+  four numbers as a quaternion (`SbRotation(float[4])`).
+A `<Transfer>`'s object is always an index (Kautham reads it with `stoi`).
+Kautham's GUI saves taskfiles without `<Initialstate>`; read those with
+`require_initialstate=False`. Numbers may be separated by spaces or commas.
+
+A problem XML for the same scene is written beside the taskfile (by
+`mjxplan.scenes.kautham.save`, when that importer is installed), so that
+Kautham can open the pair. Nothing is half-written: everything is checked
+first, and the taskfile is written to a temporary name and renamed.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from ..errors import UserError
+from ..scene import Scene
+
+log = logging.getLogger("mjxplan")
+STYLES = ("seed", "kautham")
+
+
+# -- rotations (quaternions are (w, x, y, z) unless said otherwise) -------------
+def _qmul(a, b) -> np.ndarray:
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+def _qconj(q) -> np.ndarray:
+    return np.array([q[0], -q[1], -q[2], -q[3]])
+
+
+def _unit(q) -> np.ndarray:
+    q = np.asarray(q, dtype=float)
+    n = np.linalg.norm(q)
+    if not np.isfinite(n) or n < 1e-12:
+        raise ValueError("zero quaternion")
+    return q / n
+
+
+def quat_to_axis_angle(q) -> np.ndarray:
+    """(wx, wy, wz, theta) of a unit quaternion (w, x, y, z); theta in [0, pi]."""
+    q = _unit(q)
+    if q[0] < 0:
+        q = -q
+    s = np.linalg.norm(q[1:])
+    if s < 1e-12:
+        return np.array([0.0, 0.0, 1.0, 0.0])  # Kautham's dummy axis for a zero angle
+    return np.concatenate([q[1:] / s, [2.0 * np.arctan2(s, q[0])]])
+
+
+def axis_angle_to_quat(a) -> np.ndarray:
+    axis, theta = np.asarray(a[:3], dtype=float), float(a[3])
+    n = np.linalg.norm(axis)
+    if n < 1e-12:
+        if abs(np.sin(theta / 2)) > 1e-12:
+            raise ValueError("zero rotation axis with a non-zero angle")
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    return np.concatenate([[np.cos(theta / 2)], np.sin(theta / 2) * axis / n])
+
+
+def _yaw_quat(yaw) -> np.ndarray:
+    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+
+
+# -- robot configurations <-> <Conf> values -------------------------------------
+def conf_length(scene: Scene) -> int:
+    r = scene.robot
+    return 7 if r.mobile != "fixed" else len(r.joints) or scene.space.dim
+
+
+def _check_space(scene: Scene) -> None:
+    r, s = scene.robot, scene.space
+    want = {"R2": ("Rn", 2), "R3": ("Rn", 3), "SE2": ("SE2", 3), "SE3": ("SE3", 7)}.get(r.mobile)
+    if want is not None and (s.kind, s.dim) != want:
+        raise UserError(f"scene {scene.name!r}: a {r.mobile} robot base needs a {want[0]} space of dimension "
+                        f"{want[1]}, the scene has {s.kind} of dimension {s.dim}")
+
+
+def config_to_conf(scene: Scene, q: np.ndarray) -> np.ndarray:
+    """A planning configuration -> the numbers of its `<Conf>`."""
+    r = scene.robot
+    if r.mobile == "fixed":
+        return np.asarray(q, dtype=float)
+    base = np.asarray(r.base_quat, dtype=float)
+    if r.mobile == "R2":
+        pos, rot = [q[0], q[1], r.base_pos[2]], base
+    elif r.mobile == "SE2":
+        pos, rot = [q[0], q[1], r.base_pos[2]], _qmul(_yaw_quat(q[2]), base)
+    elif r.mobile == "R3":
+        pos, rot = q[:3], base
+    else:  # SE3, q = (x, y, z, qx, qy, qz, qw)
+        pos, rot = q[:3], _qmul(_unit([q[6], q[3], q[4], q[5]]), base)
+    return np.array([*pos, rot[1], rot[2], rot[3], rot[0]], dtype=float)
+
+
+def conf_to_config(scene: Scene, c: np.ndarray) -> np.ndarray:
+    """The numbers of a `<Conf>` -> a planning configuration."""
+    r = scene.robot
+    c = np.asarray(c, dtype=float)
+    if r.mobile == "fixed":
+        return c.copy()
+    if r.mobile == "R2":
+        return c[:2].copy()
+    if r.mobile == "R3":
+        return c[:3].copy()
+    body = _qmul(_unit([c[6], c[3], c[4], c[5]]), _qconj(_unit(r.base_quat)))
+    if r.mobile == "SE2":
+        w, x, y, z = body
+        return np.array([c[0], c[1], np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))])
+    return np.array([c[0], c[1], c[2], body[1], body[2], body[3], body[0]])
+
+
+# -- writing ------------------------------------------------------------------
+@dataclass(frozen=True)
+class Attachment:
+    """An obstacle carried by a robot link over waypoints start..end (inclusive): a `<Transfer>`."""
+
+    object: str | int  # obstacle name, or its index among the scene's active obstacles
+    start: int
+    end: int
+    robot: int = 0
+    link: int = 0
+
+
+def _num(v: float) -> str:
+    return repr(float(v))
+
+
+def _obstacle_index(scene: Scene, obj, where: str) -> int:
+    active = scene.active_obstacles
+    if isinstance(obj, (int, np.integer)):
+        if 0 <= obj < len(active):
+            return int(obj)
+        raise UserError(f"{where}: obstacle index {obj} out of range (the scene has {len(active)} active obstacles)")
+    names = [o.name for o in active]
+    if obj in names:
+        return names.index(obj)
+    raise UserError(f"{where}: no active obstacle {obj!r}; valid: {', '.join(names)}")
+
+
+def check_path(scene: Scene, path, where: str, element: str = "path") -> np.ndarray:
+    try:
+        q = np.asarray(path, dtype=float)
+    except (TypeError, ValueError):
+        raise UserError(f"{where}: {element} is not an array of numbers") from None
+    s = scene.space
+    if q.ndim != 2 or q.shape[1] != s.dim:
+        got = q.shape[1] if q.ndim == 2 else f"shape {q.shape}"
+        raise UserError(f"{where}: {element} has dimension {got}, the scene's {s.kind} space needs {s.dim} "
+                        f"({', '.join(s.names)})")
+    if not np.all(np.isfinite(q)):
+        raise UserError(f"{where}: {element} has non-finite values")
+    return q
+
+
+def taskfile_text(scene: Scene, path, problem_name: str, attachments=(), style: str = "seed",
+                  where: str = "taskfile") -> str:
+    """The XML text of a taskfile (validates everything; writes nothing)."""
+    if style not in STYLES:
+        raise UserError(f"unknown taskfile style {style!r}; valid: {', '.join(STYLES)}")
+    _check_space(scene)
+    q = check_path(scene, path, where)
+    confs = [config_to_conf(scene, x) for x in q]
+    lines = [f"<Task name={quoteattr(problem_name)}>", "  <Initialstate>"]
+    for i, ob in enumerate(scene.active_obstacles):
+        rot = _unit(ob.quat)
+        if style == "seed":
+            obj, r = ob.name, quat_to_axis_angle(rot)
+        else:
+            obj, r = str(i), np.array([rot[1], rot[2], rot[3], rot[0]])
+        vals = " ".join(_num(v) for v in [*ob.pos, *r])
+        lines.append(f"    <Object object={quoteattr(obj)}> {vals} </Object>")
+    lines.append("  </Initialstate>")
+    spans = sorted((int(a.start), int(a.end), a) for a in attachments)
+    k = 0
+    for start, end, a in spans:
+        if not (k <= start <= end < len(q)):
+            raise UserError(f"{where}: attachment of {a.object!r} over waypoints {start}..{end} overlaps another "
+                            f"or leaves the path's {len(q)} waypoints")
+        idx = _obstacle_index(scene, a.object, where)
+        if start > k:
+            lines += _block("Transit", "", confs[k:start])
+        attrs = f' object="{idx}" robot="{int(a.robot)}" link="{int(a.link)}"'
+        lines += _block("Transfer", attrs, confs[start:end + 1])
+        k = end + 1
+    if k < len(q) or not spans:
+        lines += _block("Transit", "", confs[k:])
+    lines.append("</Task>")
+    return "\n".join(lines) + "\n"
+
+
+def _block(tag: str, attrs: str, confs) -> list[str]:
+    return [f"  <{tag}{attrs}>", *(f"    <Conf> {' '.join(_num(v) for v in c)} </Conf>" for c in confs), f"  </{tag}>"]
+
+
+def problem_path_for(out: Path) -> Path:
+    return out.with_name(f"{out.stem}_problem.xml")
+
+
+def write_taskfile(scene: Scene, path, out, attachments=(), *, problem: bool | str | Path = True,
+                   style: str = "seed") -> Path:
+    """Write a Kautham taskfile for a scene and a path [T, d]; returns its path.
+
+    `problem`: True writes the problem XML beside it as OUT_problem.xml (when
+    mjxplan.scenes.kautham is available), a path writes it there, False
+    writes none (the task still names OUT_problem.xml).
+    """
+    from ..dataset import atomic_write_bytes
+
+    out = Path(out)
+    ppath = problem_path_for(out) if problem is True or problem is False else Path(problem)
+    text = taskfile_text(scene, path, ppath.name, attachments, style, where=str(out))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if problem is not False:
+        saver = _kautham_saver()
+        if saver is None:
+            log.warning("%s: no problem XML written beside the taskfile (mjxplan.scenes.kautham is not available)",
+                        out)
+        else:
+            saver(scene, ppath)
+    atomic_write_bytes(out, text.encode())
+    return out
+
+
+def _kautham_saver():
+    try:
+        from ..scenes import kautham
+    except ImportError:
+        return None
+    return getattr(kautham, "save", None)
+
+
+# -- reading ------------------------------------------------------------------
+@dataclass
+class Taskfile:
+    """A taskfile read back. Obstacle quaternions are (w, x, y, z), as in Scene."""
+
+    file: Path
+    name: str  # the Task's name attribute: the problem file
+    obstacles: dict[str, tuple[np.ndarray, np.ndarray]]  # name (or raw object attribute) -> (pos, quat)
+    confs: list[np.ndarray]  # the raw numbers of every <Conf>, in order
+    attachments: list[Attachment] = field(default_factory=list)
+    path: np.ndarray | None = None  # [T, d] planning configurations, when read with a scene
+
+
+_SEP = re.compile(r"[\s,]+")
+
+
+def _numbers(text: str | None, where: str) -> np.ndarray:
+    parts = [p for p in _SEP.split(text or "") if p]
+    try:
+        return np.array([float(p) for p in parts])
+    except ValueError:
+        raise UserError(f"{where}: not a list of numbers: {(text or '').strip()[:60]!r}") from None
+
+
+def read_taskfile(file, scene: Scene | None = None, *, style: str = "seed",
+                  require_initialstate: bool = True) -> Taskfile:
+    """Read a taskfile; with a scene, also check it and decode the path [T, d]."""
+    file = Path(file)
+    if style not in STYLES:
+        raise UserError(f"unknown taskfile style {style!r}; valid: {', '.join(STYLES)}")
+    try:
+        root = ET.parse(file).getroot()
+    except FileNotFoundError:
+        raise UserError(f"{file}: no such taskfile") from None
+    except ET.ParseError as e:
+        raise UserError(f"{file}: not valid XML ({e})") from None
+    if root.tag != "Task":
+        raise UserError(f"{file}: the root element is <{root.tag}>, a taskfile's is <Task>")
+    if scene is not None:
+        _check_space(scene)
+    active = [o.name for o in scene.active_obstacles] if scene is not None else None
+    init = root.find("Initialstate")
+    obstacles: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    if init is None:
+        if require_initialstate:
+            raise UserError(f"{file}: no <Initialstate> element (Kautham's GUI saves taskfiles without one: "
+                            f"read those with require_initialstate=False)")
+    else:
+        for el in init.findall("Object"):
+            obj = el.get("object")
+            where = f"{file}: <Object object={quoteattr(obj or '')}>"
+            if obj is None:
+                raise UserError(f"{file}: an <Object> of <Initialstate> has no object attribute")
+            v = _numbers(el.text, where)
+            if len(v) != 7:
+                raise UserError(f"{where} has {len(v)} values, expected 7 (x y z and "
+                                f"{'wx wy wz theta' if style == 'seed' else 'qx qy qz qw'})")
+            name = _resolve_object(obj, active, where)
+            try:
+                quat = axis_angle_to_quat(v[3:]) if style == "seed" else _unit([v[6], v[3], v[4], v[5]])
+            except ValueError as e:
+                raise UserError(f"{where}: bad orientation ({e})") from None
+            obstacles[name] = (v[:3].copy(), quat)
+    confs: list[np.ndarray] = []
+    attachments: list[Attachment] = []
+    for block in root:
+        if block.tag not in ("Transit", "Transfer"):
+            continue
+        start = len(confs)
+        for k, el in enumerate(block.findall("Conf")):
+            where = f"{file}: <{block.tag}> <Conf> #{k}"
+            c = _numbers(el.text, where)
+            want = conf_length(scene) if scene is not None else (len(confs[0]) if confs else len(c))
+            if len(c) != want:
+                why = f"the scene's robot needs {want}" if scene is not None else f"the first <Conf> has {want}"
+                raise UserError(f"{where} has {len(c)} values, {why}")
+            confs.append(c)
+        if block.tag == "Transfer":
+            where = f"{file}: <Transfer>"
+            try:
+                obj_idx, robot, link = (int(block.get(k, "0")) for k in ("object", "robot", "link"))
+            except ValueError:
+                raise UserError(f"{where}: object, robot and link must be integers (Kautham's indices)") from None
+            obj = obj_idx
+            if active is not None:
+                if not 0 <= obj_idx < len(active):
+                    raise UserError(f"{where}: object {obj_idx} out of range ({len(active)} active obstacles)")
+                obj = active[obj_idx]
+            if len(confs) > start:
+                attachments.append(Attachment(obj, start, len(confs) - 1, robot, link))
+    path = None
+    if scene is not None:
+        path = np.array([conf_to_config(scene, c) for c in confs]).reshape(len(confs), scene.space.dim)
+    return Taskfile(file, root.get("name", ""), obstacles, confs, attachments, path)
+
+
+def _resolve_object(obj: str, active: list[str] | None, where: str) -> str:
+    if active is None or obj in active:
+        return obj
+    if obj.strip().lstrip("-").isdigit():
+        i = int(obj)
+        if 0 <= i < len(active):
+            return active[i]
+    raise UserError(f"{where}: no such obstacle in the scene; valid: {', '.join(active)}")
+
+
+# -- decoding a dataset environment -------------------------------------------
+def load_path_file(file, scene: Scene) -> np.ndarray:
+    """Waypoints [T, d] of a path JSON ({"waypoints", "space", "names"}, as `mjxplan solve` writes)."""
+    file = Path(file)
+    try:
+        data = json.loads(file.read_text())
+    except FileNotFoundError:
+        raise UserError(f"{file}: no such path file") from None
+    except json.JSONDecodeError as e:
+        raise UserError(f"{file}: invalid JSON ({e.msg} at line {e.lineno})") from None
+    if not isinstance(data, dict) or "waypoints" not in data:
+        raise UserError(f"{file}: no \"waypoints\" field")
+    s = scene.space
+    sp = data.get("space")
+    if sp is not None:
+        kind = sp.get("kind") if isinstance(sp, dict) else None
+        dim = {"SE2": 3, "SE3": 7}.get(kind, len(sp.get("low", ()))) if isinstance(sp, dict) else None
+        if kind != s.kind or dim != s.dim:
+            raise UserError(f"{file}: \"space\" is {kind} of dimension {dim}, the environment's is {s.kind} of "
+                            f"dimension {s.dim}")
+    names = data.get("names")
+    if names is not None and list(names) != list(s.names):
+        raise UserError(f"{file}: \"names\" {list(names)} differ from the environment's {list(s.names)}")
+    wp = data["waypoints"]
+    if not isinstance(wp, list) or any(not isinstance(w, list) for w in wp) or len({len(w) for w in wp}) > 1:
+        raise UserError(f"{file}: \"waypoints\" must be a list of equally long lists of numbers")
+    return check_path(scene, np.array(wp, dtype=float).reshape(len(wp), -1) if wp else np.zeros((0, s.dim)),
+                      str(file), "\"waypoints\"")
+
+
+def _template_scene(template):
+    if template is None or isinstance(template, Scene):
+        return template
+    if isinstance(template, str):
+        from ..scenes import make_family
+
+        try:
+            return make_family(template).sample(0)
+        except ValueError as e:
+            raise UserError(str(e)) from None
+    if hasattr(template, "sample"):
+        return template.sample(0)
+    raise UserError(f"template must be a Scene, a family name or a family, got {type(template).__name__}")
+
+
+def _load_cloud(cloud, w: int, n: int | None) -> np.ndarray:
+    if isinstance(cloud, (str, Path)):
+        f = Path(cloud)
+        if f.suffix == ".npy":
+            try:
+                a = np.load(f, allow_pickle=False)
+            except (OSError, ValueError) as e:
+                raise UserError(f"{f}: cannot read the obstacle cloud ({e})") from None
+        else:
+            from .mpnet import read_dat
+
+            a = read_dat(f, w, what="obstacle cloud")
+        where = str(f)
+    else:
+        a, where = np.asarray(cloud, dtype=float), "cloud"
+    if a.ndim != 2 or a.shape[1] != w or (n is not None and len(a) != n):
+        want = f"[{n if n is not None else 'N'}, {w}]"
+        raise UserError(f"{where}: obstacle cloud of shape {list(a.shape)}, expected {want}")
+    return a
+
+
+@dataclass
+class _Env:
+    """What a decoder knows of one environment."""
+
+    scene: Scene | None  # from side information
+    cloud: np.ndarray | None  # when only the cloud is known
+    template: Scene | None  # the family's shapes, for fitting
+    stored: callable  # j -> stored path j
+
+
+def _open_env(dataset, env: int, template) -> _Env:
+    from ..dataset import MANIFEST, Dataset
+
+    if isinstance(dataset, Dataset):
+        ds = dataset
+    else:
+        root = Path(dataset)
+        if (root / MANIFEST).is_file():
+            ds = Dataset.open(root)
+        elif (root / "info.json").is_file():
+            return _open_encoded(root, env, template)
+        else:
+            raise UserError(f"{root}: neither a dataset (manifest.json) nor an encoded directory (info.json)")
+    rec = ds.env(env)
+
+    def stored(j: int):
+        if not 0 <= j < len(rec.lengths):
+            raise UserError(f"{ds.root}: environment {env} has {len(rec.lengths)} paths, no path {j}")
+        return rec.path(j)
+
+    return _Env(rec.scene, None, rec.scene, stored)
+
+
+def _open_encoded(root: Path, env: int, template) -> _Env:
+    from .mpnet import load_side, read_dat
+    from .native import SPLITS, load_native, load_native_info
+    from ..spaces import Space
+
+    info = load_native_info(root)
+    fmt = info.get("format")
+    space = Space.from_dict(info["space"])
+    w, n = int(info["workspace_dim"]), int(info["cloud_points"])
+    tmpl = _template_scene(template)
+    if tmpl is None and info.get("family"):
+        tmpl = _template_scene(_family(info["family"]))
+    if fmt == "mpnet":
+        if not 0 <= env < int(info["envs"]):
+            raise UserError(f"{root}: no environment {env} (has {info['envs']})")
+        side = load_side(root)
+        scene = Scene.from_dict(side[env]["scene"]) if side and env in side else None
+
+        def stored(j: int):
+            f = root / f"e{env}" / f"path{j}.dat"
+            if not f.is_file():
+                raise UserError(f"{root}: environment {env} has no path {j} ({f.name})")
+            return read_dat(f, space.dim, what="path")
+
+        cloud = None if scene is not None else read_dat(root / "obs_cloud" / f"obc{env}.dat", w, n, "obstacle cloud")
+        return _Env(scene, cloud, tmpl or scene, stored)
+    if fmt == "native":
+        src = Path(info.get("dataset", ""))
+        if info.get("dataset") and (src / "manifest.json").is_file():
+            return _open_env(src, env, template)
+        for name in SPLITS:
+            if env in info["splits"][name]["envs"]:
+                arr = load_native(root, name)
+                row = int(np.flatnonzero(arr["env_index"] == env)[0])
+
+                def stored(j: int, arr=arr, row=row):
+                    k = np.flatnonzero((arr["path_env"] == row) & (arr["path_index"] == j))
+                    if not len(k):
+                        raise UserError(f"{root}: environment {env} has no path {j} in its split")
+                    return arr["paths"][k[0], : arr["lengths"][k[0]]]
+
+                return _Env(None, arr["clouds"][row].astype(float), tmpl, stored)
+        raise UserError(f"{root}: no environment {env} in any split")
+    raise UserError(f"{root}/info.json: unknown format {fmt!r}; valid: mpnet, native")
+
+
+def _family(spec: dict):
+    from ..scenes import make_family
+
+    try:
+        return make_family(spec["name"], **spec.get("params", {}))
+    except (ValueError, TypeError) as e:
+        raise UserError(f"cannot rebuild scene family {spec.get('name')!r}: {e}") from None
+
+
+def decode(dataset, env: int, path, out, *, cloud=None, template=None, attachments=(),
+           problem: bool | str | Path = True, style: str = "seed") -> Path:
+    """Write a Kautham taskfile (and its problem XML) for a path of a dataset environment.
+
+    dataset: a dataset directory (or Dataset), or an `mpnet` / `native` encoded
+    directory. path: a stored path's number, an array [T, d], or a path JSON
+    file. The obstacles come from the side information (the dataset's scene,
+    the mpnet side file); without it (cloud-only data), or when `cloud` (an
+    array, a .npy or a raw .dat file) is given, they are fitted to the cloud
+    with the family's shapes (`fit.fit_scene`); `template` (a Scene, a family
+    name or a family) names the family when the data does not.
+    """
+    from .clouds import workspace_dim
+    from .fit import fit_scene
+
+    e = _open_env(dataset, int(env), template)
+    tmpl = _template_scene(template) or e.template
+    scene = e.scene
+    if cloud is not None or scene is None:
+        if tmpl is None:
+            raise UserError(f"{dataset}: environment {env} has only a cloud; pass template= (a family name) to fit it")
+        expected = None if cloud is not None else len(e.cloud)
+        pts = _load_cloud(cloud if cloud is not None else e.cloud, workspace_dim(tmpl), expected)
+        scene = fit_scene(pts, tmpl)
+    if isinstance(path, (int, np.integer)):
+        q = e.stored(int(path))
+    elif isinstance(path, (str, Path)):
+        q = load_path_file(path, scene)
+    else:
+        q = path
+    return write_taskfile(scene, q, out, attachments, problem=problem, style=style)
