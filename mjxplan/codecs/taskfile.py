@@ -14,19 +14,25 @@ loads, `PlannerWidget::saveDataOMPL` / `taskmotionPathLoad`):
     </Task>
 
 A `<Conf>` holds, for each robot, x y z qx qy qz qw when its base moves
-(Kautham's SE3 coordinates: the base's world pose, quaternion normalised on
-reading) and then its joint values. Here a mobile base's pose is the pose of
-the robot's body frame, so `base_quat` (and the base height of R2 / SE2
-robots) is part of it; a fixed-base robot writes only its joints.
+(Kautham's SE3 coordinates: the pose of the robot's frame, the quaternion
+normalised on reading) and then one value per non-root link of its model
+(Kautham's Robot::getNumJoints() = links - 1). The robot's frame is the one
+`mjxplan.scenes.kautham.save` gives it: R2 / R3 robots keep `base_quat` as a
+fixed orientation (their quaternion is base_quat) and R2 / SE2 robots stand
+at the base height; SE2 / SE3 robots have base_quat folded into their model,
+so their quaternion is the planning rotation alone. A fixed-base MJCF robot
+gets one value per non-root body, in body order (the URDF export's links):
+its planned joint's value, 0 for a body without one (a fixed link).
 
 Obstacle poses come in two styles:
 * ``style="seed"`` (default): object = the obstacle's name, pose = position
   plus axis-angle (wx wy wz theta), the convention of Kautham problem files'
   `<Home>` and of the seed tool's taskfiles;
 * ``style="kautham"``: object = the obstacle's index in the problem file
-  (the scene's active obstacles, in order), pose = position plus quaternion
-  qx qy qz qw: Kautham's GUI reads the object attribute with `stoi` and the
-  four numbers as a quaternion (`SbRotation(float[4])`).
+  (the scene's obstacles in order: kautham.save writes them all, padding
+  slots with collisions off), pose = position plus quaternion qx qy qz qw:
+  Kautham's GUI reads the object attribute with `stoi` and the four numbers
+  as a quaternion (`SbRotation(float[4])`).
 A `<Transfer>`'s object is always an index (Kautham reads it with `stoi`).
 Kautham's GUI saves taskfiles without `<Initialstate>`; read those with
 `require_initialstate=False`. Numbers may be separated by spaces or commas.
@@ -56,17 +62,6 @@ STYLES = ("seed", "kautham")
 
 
 # -- rotations (quaternions are (w, x, y, z) unless said otherwise) -------------
-def _qmul(a, b) -> np.ndarray:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
-
-
-def _qconj(q) -> np.ndarray:
-    return np.array([q[0], -q[1], -q[2], -q[3]])
-
-
 def _unit(q) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     n = np.linalg.norm(q)
@@ -101,9 +96,48 @@ def _yaw_quat(yaw) -> np.ndarray:
 
 
 # -- robot configurations <-> <Conf> values -------------------------------------
+_LAYOUTS: dict[tuple, list | None] = {}
+
+
+def _joint_layout(robot) -> list | None:
+    """For a fixed MJCF robot: per non-root body (body order), the index of its planned joint or None.
+
+    None (no layout) for robots without a model, or whose top body carries a
+    planned joint (the URDF export has no link for it): then joint values are
+    written in planning order.
+    """
+    if robot.mobile != "fixed" or robot.mjcf is None:
+        return None
+    key = (robot.mjcf, robot.joints)
+    if key not in _LAYOUTS:
+        import mujoco
+
+        m = mujoco.MjSpec.from_string(robot.mjcf).compile()
+        planned = {name: i for i, name in enumerate(robot.joints)}
+        top = [b for b in range(1, m.nbody) if m.body_parentid[b] == 0]
+        layout, seen = [], set()
+        for b in range(1, m.nbody):
+            joints = [planned[m.joint(j).name] for j in range(m.njnt)
+                      if m.jnt_bodyid[j] == b and m.joint(j).name in planned]
+            if b in top:
+                if joints:
+                    layout = None
+                    break
+                continue
+            layout.append(joints[0] if joints else None)
+            seen.update(joints[:1])
+        if layout is not None and len(seen) != len(robot.joints):
+            layout = None  # a body with several planned joints
+        _LAYOUTS[key] = layout
+    return _LAYOUTS[key]
+
+
 def conf_length(scene: Scene) -> int:
     r = scene.robot
-    return 7 if r.mobile != "fixed" else len(r.joints) or scene.space.dim
+    if r.mobile != "fixed":
+        return 7
+    layout = _joint_layout(r)
+    return len(layout) if layout is not None else scene.space.dim
 
 
 def _check_space(scene: Scene) -> None:
@@ -112,22 +146,25 @@ def _check_space(scene: Scene) -> None:
     if want is not None and (s.kind, s.dim) != want:
         raise UserError(f"scene {scene.name!r}: a {r.mobile} robot base needs a {want[0]} space of dimension "
                         f"{want[1]}, the scene has {s.kind} of dimension {s.dim}")
+    if r.mobile == "fixed" and r.joints and len(r.joints) != s.dim:
+        raise UserError(f"scene {scene.name!r}: {len(r.joints)} planned joints for a space of dimension {s.dim}")
 
 
 def config_to_conf(scene: Scene, q: np.ndarray) -> np.ndarray:
     """A planning configuration -> the numbers of its `<Conf>`."""
     r = scene.robot
+    q = np.asarray(q, dtype=float)
     if r.mobile == "fixed":
-        return np.asarray(q, dtype=float)
-    base = np.asarray(r.base_quat, dtype=float)
+        layout = _joint_layout(r)
+        return q.copy() if layout is None else np.array([0.0 if i is None else q[i] for i in layout])
     if r.mobile == "R2":
-        pos, rot = [q[0], q[1], r.base_pos[2]], base
+        pos, rot = [q[0], q[1], r.base_pos[2]], np.asarray(r.base_quat, dtype=float)
     elif r.mobile == "SE2":
-        pos, rot = [q[0], q[1], r.base_pos[2]], _qmul(_yaw_quat(q[2]), base)
+        pos, rot = [q[0], q[1], r.base_pos[2]], _yaw_quat(q[2])
     elif r.mobile == "R3":
-        pos, rot = q[:3], base
+        pos, rot = q[:3], np.asarray(r.base_quat, dtype=float)
     else:  # SE3, q = (x, y, z, qx, qy, qz, qw)
-        pos, rot = q[:3], _qmul(_unit([q[6], q[3], q[4], q[5]]), base)
+        pos, rot = q[:3], _unit([q[6], q[3], q[4], q[5]])
     return np.array([*pos, rot[1], rot[2], rot[3], rot[0]], dtype=float)
 
 
@@ -136,16 +173,22 @@ def conf_to_config(scene: Scene, c: np.ndarray) -> np.ndarray:
     r = scene.robot
     c = np.asarray(c, dtype=float)
     if r.mobile == "fixed":
-        return c.copy()
+        layout = _joint_layout(r)
+        if layout is None:
+            return c.copy()
+        q = np.zeros(scene.space.dim)
+        for k, i in enumerate(layout):
+            if i is not None:
+                q[i] = c[k]
+        return q
     if r.mobile == "R2":
         return c[:2].copy()
     if r.mobile == "R3":
         return c[:3].copy()
-    body = _qmul(_unit([c[6], c[3], c[4], c[5]]), _qconj(_unit(r.base_quat)))
+    w, x, y, z = _unit([c[6], c[3], c[4], c[5]])
     if r.mobile == "SE2":
-        w, x, y, z = body
         return np.array([c[0], c[1], np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))])
-    return np.array([c[0], c[1], c[2], body[1], body[2], body[3], body[0]])
+    return np.array([c[0], c[1], c[2], x, y, z, w])
 
 
 # -- writing ------------------------------------------------------------------
@@ -153,7 +196,7 @@ def conf_to_config(scene: Scene, c: np.ndarray) -> np.ndarray:
 class Attachment:
     """An obstacle carried by a robot link over waypoints start..end (inclusive): a `<Transfer>`."""
 
-    object: str | int  # obstacle name, or its index among the scene's active obstacles
+    object: str | int  # obstacle name, or its index in the problem file (the scene's obstacles)
     start: int
     end: int
     robot: int = 0
@@ -165,15 +208,14 @@ def _num(v: float) -> str:
 
 
 def _obstacle_index(scene: Scene, obj, where: str) -> int:
-    active = scene.active_obstacles
-    if isinstance(obj, (int, np.integer)):
-        if 0 <= obj < len(active):
-            return int(obj)
-        raise UserError(f"{where}: obstacle index {obj} out of range (the scene has {len(active)} active obstacles)")
-    names = [o.name for o in active]
-    if obj in names:
+    """Index of an active obstacle in the problem file (the scene's obstacles, in order)."""
+    names = [o.name for o in scene.obstacles]
+    active = [o.name for o in scene.active_obstacles]
+    if isinstance(obj, (int, np.integer)) and 0 <= obj < len(names) and names[obj] in active:
+        return int(obj)
+    if obj in active:
         return names.index(obj)
-    raise UserError(f"{where}: no active obstacle {obj!r}; valid: {', '.join(names)}")
+    raise UserError(f"{where}: no active obstacle {obj!r}; valid: {', '.join(active)}")
 
 
 def check_path(scene: Scene, path, where: str, element: str = "path") -> np.ndarray:
@@ -200,7 +242,9 @@ def taskfile_text(scene: Scene, path, problem_name: str, attachments=(), style: 
     q = check_path(scene, path, where)
     confs = [config_to_conf(scene, x) for x in q]
     lines = [f"<Task name={quoteattr(problem_name)}>", "  <Initialstate>"]
-    for i, ob in enumerate(scene.active_obstacles):
+    for i, ob in enumerate(scene.obstacles):
+        if not ob.active:
+            continue
         rot = _unit(ob.quat)
         if style == "seed":
             obj, r = ob.name, quat_to_axis_angle(rot)
@@ -308,7 +352,7 @@ def read_taskfile(file, scene: Scene | None = None, *, style: str = "seed",
         raise UserError(f"{file}: the root element is <{root.tag}>, a taskfile's is <Task>")
     if scene is not None:
         _check_space(scene)
-    active = [o.name for o in scene.active_obstacles] if scene is not None else None
+    names = [o.name for o in scene.obstacles] if scene is not None else None
     init = root.find("Initialstate")
     obstacles: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     if init is None:
@@ -325,7 +369,7 @@ def read_taskfile(file, scene: Scene | None = None, *, style: str = "seed",
             if len(v) != 7:
                 raise UserError(f"{where} has {len(v)} values, expected 7 (x y z and "
                                 f"{'wx wy wz theta' if style == 'seed' else 'qx qy qz qw'})")
-            name = _resolve_object(obj, active, where)
+            name = _resolve_object(obj, names, where)
             try:
                 quat = axis_angle_to_quat(v[3:]) if style == "seed" else _unit([v[6], v[3], v[4], v[5]])
             except ValueError as e:
@@ -352,10 +396,10 @@ def read_taskfile(file, scene: Scene | None = None, *, style: str = "seed",
             except ValueError:
                 raise UserError(f"{where}: object, robot and link must be integers (Kautham's indices)") from None
             obj = obj_idx
-            if active is not None:
-                if not 0 <= obj_idx < len(active):
-                    raise UserError(f"{where}: object {obj_idx} out of range ({len(active)} active obstacles)")
-                obj = active[obj_idx]
+            if names is not None:
+                if not 0 <= obj_idx < len(names):
+                    raise UserError(f"{where}: object {obj_idx} out of range (the scene has {len(names)} obstacles)")
+                obj = names[obj_idx]
             if len(confs) > start:
                 attachments.append(Attachment(obj, start, len(confs) - 1, robot, link))
     path = None
@@ -364,14 +408,15 @@ def read_taskfile(file, scene: Scene | None = None, *, style: str = "seed",
     return Taskfile(file, root.get("name", ""), obstacles, confs, attachments, path)
 
 
-def _resolve_object(obj: str, active: list[str] | None, where: str) -> str:
-    if active is None or obj in active:
+def _resolve_object(obj: str, names: list[str] | None, where: str) -> str:
+    """An <Object>'s attribute -> obstacle name: a name, or an index in the problem file."""
+    if names is None or obj in names:
         return obj
     if obj.strip().lstrip("-").isdigit():
         i = int(obj)
-        if 0 <= i < len(active):
-            return active[i]
-    raise UserError(f"{where}: no such obstacle in the scene; valid: {', '.join(active)}")
+        if 0 <= i < len(names):
+            return names[i]
+    raise UserError(f"{where}: no such obstacle in the scene; valid: {', '.join(names)}")
 
 
 # -- decoding a dataset environment -------------------------------------------
@@ -448,6 +493,7 @@ class _Env:
     cloud: np.ndarray | None  # when only the cloud is known
     template: Scene | None  # the family's shapes, for fitting
     stored: callable  # j -> stored path j
+    cloud_points: int | None = None  # the encoding's cloud size, when known
 
 
 def _open_env(dataset, env: int, template) -> _Env:
@@ -498,7 +544,7 @@ def _open_encoded(root: Path, env: int, template) -> _Env:
             return read_dat(f, space.dim, what="path")
 
         cloud = None if scene is not None else read_dat(root / "obs_cloud" / f"obc{env}.dat", w, n, "obstacle cloud")
-        return _Env(scene, cloud, tmpl or scene, stored)
+        return _Env(scene, cloud, tmpl or scene, stored, n)
     if fmt == "native":
         src = Path(info.get("dataset", ""))
         if info.get("dataset") and (src / "manifest.json").is_file():
@@ -514,7 +560,7 @@ def _open_encoded(root: Path, env: int, template) -> _Env:
                         raise UserError(f"{root}: environment {env} has no path {j} in its split")
                     return arr["paths"][k[0], : arr["lengths"][k[0]]]
 
-                return _Env(None, arr["clouds"][row].astype(float), tmpl, stored)
+                return _Env(None, arr["clouds"][row].astype(float), tmpl, stored, n)
         raise UserError(f"{root}: no environment {env} in any split")
     raise UserError(f"{root}/info.json: unknown format {fmt!r}; valid: mpnet, native")
 
@@ -549,8 +595,7 @@ def decode(dataset, env: int, path, out, *, cloud=None, template=None, attachmen
     if cloud is not None or scene is None:
         if tmpl is None:
             raise UserError(f"{dataset}: environment {env} has only a cloud; pass template= (a family name) to fit it")
-        expected = None if cloud is not None else len(e.cloud)
-        pts = _load_cloud(cloud if cloud is not None else e.cloud, workspace_dim(tmpl), expected)
+        pts = _load_cloud(cloud if cloud is not None else e.cloud, workspace_dim(tmpl), e.cloud_points)
         scene = fit_scene(pts, tmpl)
     if isinstance(path, (int, np.integer)):
         q = e.stored(int(path))
