@@ -328,3 +328,14 @@ def _separate(scene) -> bool:
             if gap.max() < 1.0:
                 return False
     return True
+
+
+def test_cloud_picture(tmp_path):
+    from mjxplan.codecs.clouds import plot_cloud
+
+    fam = make_family("cleaning_robot")
+    scene = fam.sample(3)
+    cloud = obstacle_cloud(scene, 600, 0)
+    out = tmp_path / "fit.png"
+    plot_cloud(cloud, out, {"true": scene, "fitted": fit_scene(cloud, fam.sample(1))}, path=[[1, 1], [5, 5]])
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 5000

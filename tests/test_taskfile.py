@@ -365,7 +365,8 @@ def test_decode_from_encodings(tiny_dataset, tmp_path):
 
     # cloud-only data: the obstacles are fitted to obc2.dat with the family's shapes
     only = codecs.encode(tiny_dataset, "mpnet", tmp_path / "only", cloud_points=1400, side=False)
-    t = read_taskfile(codecs.decode(only, 2, 1, tmp_path / "fit.xml", problem=False))
+    t = read_taskfile(codecs.decode(only, 2, 1, tmp_path / "fit.xml", problem=False, plot=tmp_path / "fit.png"))
+    assert (tmp_path / "fit.png").read_bytes()[:4] == b"\x89PNG"
     assert np.array_equal(np.array([conf[:2] for conf in t.confs]), rec.path(1))
     fitted = [v[0][:2] for v in t.obstacles.values()]
     assert len(fitted) == 7 and _match_err(fitted, [o.pos[:2] for o in rec.scene.active_obstacles]) < 0.1

@@ -221,6 +221,40 @@ def obstacle_cloud(scene: Scene, n_points: int, seed=0, *, mode2d: str = "fill",
     return np.concatenate(out, axis=0).astype(np.float64)
 
 
-def dataset_clouds(dataset, n_points: int, seed: int = 0, **kw) -> dict[int, np.ndarray]:
-    """Clouds of every environment of a dataset, seeded by (seed, environment index)."""
-    return {rec.index: obstacle_cloud(rec.scene, n_points, [seed, rec.index], **kw) for rec in dataset}
+def plot_cloud(cloud: np.ndarray, out, scenes=(), path=None, title: str = "") -> None:
+    """A picture of a cloud (PNG): points, the footprints of each scene's active obstacles
+    (e.g. the true and the fitted ones, in different colours) and optionally a path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cloud = np.asarray(cloud)
+    fig = plt.figure(figsize=(6, 6))
+    if cloud.shape[1] == 2:
+        ax = fig.add_subplot()
+        ax.scatter(cloud[:, 0], cloud[:, 1], s=2, c="0.4", label=f"cloud ({len(cloud)} points)")
+        for k, (label, sc) in enumerate(scenes.items() if isinstance(scenes, dict) else
+                                        ((getattr(s, "name", str(i)), s) for i, s in enumerate(scenes))):
+            for j, ob in enumerate(sc.active_obstacles):
+                for g in ob.geoms:
+                    poly = footprint(ob, g)
+                    if poly is not None:
+                        ax.fill(poly[:, 0], poly[:, 1], fill=False, ec=f"C{k}", lw=1.2,
+                                label=label if j == 0 and g is ob.geoms[0] else None)
+        if path is not None:
+            p = np.asarray(path)
+            ax.plot(p[:, 0], p[:, 1], "-o", ms=3, c="C3", label="path")
+        ax.set_aspect("equal")
+    else:
+        ax = fig.add_subplot(projection="3d")
+        ax.scatter(cloud[:, 0], cloud[:, 1], cloud[:, 2], s=1, c="0.4")
+        if path is not None:
+            p = np.asarray(path)
+            ax.plot(p[:, 0], p[:, 1], p[:, 2], "-o", ms=3, c="C3")
+    ax.set_title(title)
+    if cloud.shape[1] == 2:
+        ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=100)
+    plt.close(fig)

@@ -33,7 +33,7 @@ import numpy as np
 from ..errors import UserError
 from . import register
 from .clouds import ALLOCATIONS, MODES_2D, obstacle_cloud, workspace_dim
-from .native import as_dataset, atomic_dir, parse_options
+from .native import as_dataset, atomic_dir, parse_options, progress
 
 VERSION = 1
 README = """MPNet dataset layout written by mjxplan (format "mpnet", version {version}).
@@ -113,7 +113,7 @@ class MPNetEncoder:
         space = w = family = None
         with atomic_dir(out, opts.overwrite) as tmp:
             (tmp / "obs_cloud").mkdir()
-            for i, k in enumerate(envs):
+            for i, k in progress(enumerate(envs), len(envs), "mpnet: encoding"):
                 rec = ds.env(k)
                 scene = rec.scene
                 if space is None:

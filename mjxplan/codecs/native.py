@@ -156,7 +156,7 @@ class NativeEncoder:
         opts = parse_options("native", NativeOptions, options)
         ds = as_dataset(dataset)
         out = Path(out_dir)
-        records = {rec.index: rec for rec in ds}
+        records = {rec.index: rec for rec in progress(ds, len(ds), "native: reading")}
         if not records:
             raise UserError(f"{ds.root}: the dataset has no environments to encode")
         first = next(iter(records.values())).scene
@@ -168,7 +168,7 @@ class NativeEncoder:
         splits = split_paths(list(records), {e: len(r.lengths) for e, r in records.items()}, opts)
         unseen = sorted(records)[len(records) - opts.unseen_envs:] if opts.unseen_envs else []
         clouds = {e: obstacle_cloud(r.scene, N, [opts.seed, e], mode2d=opts.mode2d, allocation=opts.allocation,
-                                    dim=w) for e, r in records.items()}
+                                    dim=w) for e, r in progress(records.items(), len(records), "native: clouds")}
         info = {"format": "native", "version": VERSION, "space": space.to_dict(), "workspace_dim": w,
                 "cloud_points": N, "splits": {}, "dataset": str(ds.root.resolve()), "seed": opts.seed}
         with atomic_dir(out, opts.overwrite) as tmp:
@@ -215,6 +215,16 @@ def parse_options(fmt: str, cls, options: dict):
     except UserError as e:
         msg = str(e).replace("config key", "option").replace(f"config {cls.__name__}: ", "")
         raise UserError(f"{fmt} encoder: {msg}") from None
+
+
+def progress(items, total: int, description: str):
+    """rich's progress bar over long encodings (on a terminal only)."""
+    import sys
+
+    from rich.progress import track
+
+    return track(items, total=total, description=description, transient=True,
+                 disable=total < 20 or not sys.stderr.isatty())
 
 
 def as_dataset(dataset):

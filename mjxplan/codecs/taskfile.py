@@ -280,18 +280,23 @@ def problem_path_for(out: Path) -> Path:
 
 
 def write_taskfile(scene: Scene, path, out, attachments=(), *, problem: bool | str | Path = True,
-                   style: str = "seed") -> Path:
+                   problem_name: str | None = None, style: str = "seed") -> Path:
     """Write a Kautham taskfile for a scene and a path [T, d]; returns its path.
 
     `problem`: True writes the problem XML beside it as OUT_problem.xml (when
     mjxplan.scenes.kautham is available), a path writes it there, False
-    writes none (the task still names OUT_problem.xml).
+    writes none. The task names the problem file relative to the taskfile's
+    folder; `problem_name` names it instead (e.g. one problem file shared by
+    the taskfiles of all paths of an environment, written once).
     """
+    import os
+
     from ..dataset import atomic_write_bytes
 
     out = Path(out)
     ppath = problem_path_for(out) if problem is True or problem is False else Path(problem)
-    text = taskfile_text(scene, path, ppath.name, attachments, style, where=str(out))
+    name = problem_name or os.path.relpath(ppath, out.parent)
+    text = taskfile_text(scene, path, name, attachments, style, where=str(out))
     out.parent.mkdir(parents=True, exist_ok=True)
     if problem is not False:
         saver = _kautham_saver()
@@ -575,18 +580,19 @@ def _family(spec: dict):
 
 
 def decode(dataset, env: int, path, out, *, cloud=None, template=None, attachments=(),
-           problem: bool | str | Path = True, style: str = "seed") -> Path:
+           problem: bool | str | Path = True, style: str = "seed", plot: str | Path | None = None) -> Path:
     """Write a Kautham taskfile (and its problem XML) for a path of a dataset environment.
 
     dataset: a dataset directory (or Dataset), or an `mpnet` / `native` encoded
-    directory. path: a stored path's number, an array [T, d], or a path JSON
-    file. The obstacles come from the side information (the dataset's scene,
+    directory; env: the environment in that directory's numbering (the
+    dataset's index, also for `native`; MPNet's 0..E-1 for `mpnet`). path: a
+    stored path's number, an array [T, d], or a path JSON file. The obstacles come from the side information (the dataset's scene,
     the mpnet side file); without it (cloud-only data), or when `cloud` (an
     array, a .npy or a raw .dat file) is given, they are fitted to the cloud
     with the family's shapes (`fit.fit_scene`); `template` (a Scene, a family
     name or a family) names the family when the data does not.
     """
-    from .clouds import workspace_dim
+    from .clouds import obstacle_cloud, plot_cloud, workspace_dim
     from .fit import fit_scene
 
     e = _open_env(dataset, int(env), template)
@@ -597,10 +603,20 @@ def decode(dataset, env: int, path, out, *, cloud=None, template=None, attachmen
             raise UserError(f"{dataset}: environment {env} has only a cloud; pass template= (a family name) to fit it")
         pts = _load_cloud(cloud if cloud is not None else e.cloud, workspace_dim(tmpl), e.cloud_points)
         scene = fit_scene(pts, tmpl)
+    else:
+        pts = None
     if isinstance(path, (int, np.integer)):
         q = e.stored(int(path))
     elif isinstance(path, (str, Path)):
         q = load_path_file(path, scene)
     else:
         q = path
-    return write_taskfile(scene, q, out, attachments, problem=problem, style=style)
+    written = write_taskfile(scene, q, out, attachments, problem=problem, style=style)
+    if plot is not None:
+        shown = pts if pts is not None else obstacle_cloud(scene, 2000, 0)
+        scenes = {"fitted" if pts is not None else "obstacles": scene}
+        if pts is not None and e.scene is not None:
+            scenes = {"side information": e.scene, **scenes}
+        plot_cloud(shown, plot, scenes, path=np.asarray(q)[:, :workspace_dim(scene)],
+                   title=f"{Path(str(dataset)).name}: environment {env}")
+    return written

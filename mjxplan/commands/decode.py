@@ -21,6 +21,7 @@ def register(subparsers) -> None:
     p.add_argument("--style", choices=("seed", "kautham"), default="seed",
                    help="obstacle poses: seed (names, axis-angle; default) or kautham (indices, quaternions)")
     p.add_argument("--no-problem", action="store_true", help="do not write the problem XML")
+    p.add_argument("--plot", metavar="PNG", help="also draw the obstacles (and the fitted cloud) with the path")
     p.set_defaults(func=run)
 
 
@@ -29,6 +30,6 @@ def run(args) -> int:
 
     path = args.path if args.path is not None else args.path_file
     out = decode(args.dataset, args.env, path, args.out, cloud=args.cloud, template=args.template,
-                 problem=not args.no_problem, style=args.style)
+                 problem=not args.no_problem, style=args.style, plot=args.plot)
     print(f"wrote {out}")
     return 0
