@@ -6,13 +6,10 @@ exactly as the generation handler does, so codec tests do not depend on it.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 
 
 def build_tiny_dataset(root: Path, family: str = "s2d", envs: int = 3, paths: int = 4, seed: int = 0,
@@ -65,14 +62,3 @@ def tiny_dataset(tmp_path_factory) -> Path:
 def tiny_cleaning_dataset(tmp_path_factory) -> Path:
     """cleaning_robot (SE2): 2 environments x 3 expert paths."""
     return build_tiny_dataset(tmp_path_factory.mktemp("tiny_cleaning"), "cleaning_robot", envs=2, paths=3)
-
-
-@pytest.fixture
-def shared_dir() -> Path:
-    if not SHARED.is_dir():
-        pytest.skip("../shared is absent")
-    return SHARED
-
-
-def read_json(p) -> dict:
-    return json.loads(Path(p).read_text())

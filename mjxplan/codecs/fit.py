@@ -6,7 +6,8 @@ tells what to look for:
 
 1. Fixed obstacles (the cleaning robot's walls) are the same in every scene
    of the family; they are found by sampling the family a few times and kept
-   as they are. Their points are removed from the cloud.
+   as they are (if the cloud has points on them). Their points are removed
+   from the cloud.
 2. The remaining points are clustered (a radius graph from scipy's KD-tree,
    radius twice the 99th percentile of the distance to the 4th neighbour;
    connected components); clusters under 5% of the largest one are strays
@@ -24,7 +25,9 @@ tells what to look for:
    `fit_prototype_2d`). The height comes from the prototype. Obstacles are
    assumed upright (their orientation a yaw).
    3D: clusters are fitted by axis-aligned boxes (their points' bounds); a
-   prototype of matching size lends its geoms, else the box is the geom.
+   prototype of the same size lends its geoms, else the box is the geom.
+   Overlapping 3D obstacles merge into one box (no 3D splitting), and 2D
+   shapes of random sizes are matched to the nearest known size (10%).
 
 The fitted scene keeps the template's robot, space and bounds; fitted
 obstacles take the names of the template's slots of the same shape, unused
@@ -39,7 +42,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..scene import IDENTITY, Geom, Obstacle, Scene, box, yaw_quat
-from .clouds import convex_polygon, footprint, polygon_area, workspace_dim
+from .clouds import convex_polygon, footprint, polygon_area, workspace_dim, world_mesh
 
 log = logging.getLogger("mjxplan")
 
@@ -55,7 +58,7 @@ def _same_pose(a: Obstacle, b: Obstacle) -> bool:
             and _shape_key(a) == _shape_key(b))
 
 
-def family_samples(template: Scene, family=None, samples: int = 4) -> list[Scene]:
+def family_samples(template: Scene, family=None, samples: int = 8) -> list[Scene]:
     """The template plus a few more scenes of its family (when the family is known)."""
     if family is None:
         meta = template.meta or {}
@@ -115,8 +118,6 @@ def prototypes(template: Scene, fixed: set[str], extra: list[Scene] = ()) -> lis
         polys = [footprint(origin, g) for g in p.geoms]
         p.poly = convex_polygon(np.concatenate(polys))
         p.rect = min_area_rect(p.poly)
-        from .clouds import world_mesh
-
         v = np.concatenate([world_mesh(origin, g).vertices for g in p.geoms])
         lo, hi = v.min(0), v.max(0)
         p.half, p.centre = (hi - lo) / 2, (hi + lo) / 2
@@ -276,26 +277,38 @@ class Fitted:
     misfit: float
 
 
-def _remove_fixed(points: np.ndarray, scene: Scene, fixed: set[str], dim: int, tol: float) -> np.ndarray:
+def _near(points: np.ndarray, ob: Obstacle, dim: int, tol: float) -> np.ndarray:
+    """bool [N]: points inside (or within tol of) one of the obstacle's geoms."""
+    from scipy.spatial import ConvexHull
+
+    hit = np.zeros(len(points), dtype=bool)
+    for g in ob.geoms:
+        if dim == 2:
+            poly = footprint(ob, g)
+            if poly is not None and len(poly) >= 3:
+                hit |= polygon_sdf(points, poly) <= tol
+        else:
+            m = world_mesh(ob, g)
+            if m is not None:
+                eq = ConvexHull(m.vertices).equations
+                hit |= (points @ eq[:, :3].T + eq[:, 3]).max(axis=1) <= tol
+    return hit
+
+
+def _remove_fixed(points: np.ndarray, scene: Scene, fixed: set[str], dim: int, tol: float) -> tuple[np.ndarray, set]:
+    """(points not on a fixed obstacle, the fixed obstacles that the cloud shows)."""
     keep = np.ones(len(points), dtype=bool)
+    shown = set()
     for ob in scene.obstacles:
-        if ob.name not in fixed:
-            continue
-        for g in ob.geoms:
-            if dim == 2:
-                poly = footprint(ob, g)
-                if poly is not None and len(poly) >= 3:
-                    keep &= polygon_sdf(points, poly) > tol
+        if ob.name in fixed:
+            hit = _near(points, ob, dim, tol)
+            if hit.any():
+                keep &= ~hit
+                shown.add(ob.name)
             else:
-                from scipy.spatial import ConvexHull
-
-                from .clouds import world_mesh
-
-                m = world_mesh(ob, g)
-                if m is not None:
-                    eq = ConvexHull(m.vertices).equations
-                    keep &= (points @ eq[:, :3].T + eq[:, 3]).max(axis=1) > tol
-    return keep
+                log.warning("obstacle %r is the same in every sampled scene of the family but has no points in the "
+                            "cloud: fitting it as a variable obstacle", ob.name)
+    return keep, shown
 
 
 def fit_obstacles(cloud: np.ndarray, template: Scene, family=None, *, radius: float | None = None,
@@ -306,11 +319,11 @@ def fit_obstacles(cloud: np.ndarray, template: Scene, family=None, *, radius: fl
     if cloud.ndim != 2 or cloud.shape[1] != dim:
         raise ValueError(f"cloud has shape {cloud.shape}, the scene's workspace needs [N, {dim}]")
     scenes = family_samples(template, family)
-    fixed = fixed_names(scenes)
-    protos = prototypes(template, fixed, scenes[1:])
     extent = float(np.max(np.subtract(template.bounds_high, template.bounds_low)))
     tol = 1e-3 * extent if tol is None else tol
-    pts = cloud[_remove_fixed(cloud, template, fixed, dim, tol)]
+    keep, fixed = _remove_fixed(cloud, template, fixed_names(scenes), dim, tol)
+    protos = prototypes(template, fixed, scenes[1:])
+    pts = cloud[keep]
     groups = cluster(pts, radius)
     if dim == 3:
         return fixed, [_fit_box_3d(pts[idx], protos) for idx in groups]
@@ -378,8 +391,8 @@ def _fit_box_3d(P: np.ndarray, protos: list[Prototype]) -> Fitted:
     """An axis-aligned box over the points; a prototype of the same size lends its geoms."""
     lo, hi = P.min(0), P.max(0)
     half, centre = (hi - lo) / 2, (hi + lo) / 2
-    for p in protos:
-        if np.allclose(p.half, half, rtol=0.05, atol=1e-6):
+    for p in protos:  # surface points reach every face: the bounds are exact but for rounding
+        if np.allclose(p.half, half, rtol=2e-3, atol=1e-9):
             return Fitted(tuple(float(v) for v in centre - p.centre), IDENTITY, p.geoms, p.key, len(P), 0.0)
     return Fitted(tuple(float(v) for v in centre), IDENTITY, (box(tuple(half)),), None, len(P), 0.0)
 

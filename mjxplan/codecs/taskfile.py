@@ -253,7 +253,7 @@ def taskfile_text(scene: Scene, path, problem_name: str, attachments=(), style: 
         vals = " ".join(_num(v) for v in [*ob.pos, *r])
         lines.append(f"    <Object object={quoteattr(obj)}> {vals} </Object>")
     lines.append("  </Initialstate>")
-    spans = sorted((int(a.start), int(a.end), a) for a in attachments)
+    spans = sorted(((int(a.start), int(a.end), a) for a in attachments), key=lambda t: t[:2])
     k = 0
     for start, end, a in spans:
         if not (k <= start <= end < len(q)):
