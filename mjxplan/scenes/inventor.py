@@ -1,0 +1,561 @@
+"""Open Inventor 2.1 ASCII (and VRML 1.0) reader and writer, for Kautham's models.
+
+Kautham describes most robots and obstacles as Inventor scene graphs. The
+reader walks the graph with Inventor's semantics (transforms post-multiply
+the current matrix, ``Separator`` scopes the state, ``DEF``/``USE`` share
+nodes) and returns one `Geom` per shape node, posed in the file's frame:
+
+  Cube {width height depth}      -> box (half sizes), or a mesh under shear
+  Sphere {radius}                -> sphere (ellipsoid under non-uniform scale)
+  Cylinder {radius height}       -> cylinder (Inventor's axis is +y, MuJoCo's +z)
+  Cone {bottomRadius height}     -> convex mesh
+  Coordinate3 + IndexedFaceSet   -> one mesh per face set (coordIndex, -1 ends a face)
+  Coordinate3 + FaceSet          -> one mesh per face set (numVertices)
+
+Appearance nodes set the colour (Material diffuseColor/transparency,
+BaseColor); lights, cameras, hints, normals, textures, lines and text are
+ignored (they have no volume); any other node is an error naming the file,
+so that a model is never silently half read. A file is recognised by its
+header (``#Inventor V2.1 ascii`` or ``#VRML V1.0 ascii``), whatever its
+extension; text that is not UTF-8 is read as Latin-1.
+
+`dumps(geoms)` writes geoms back as an Inventor file that `parse` reads to
+the same shapes (floats written with `repr`, so the round trip is exact).
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from ..errors import UserError
+from ..scene import IDENTITY, Geom
+
+HEADERS = ("#Inventor V2", "#VRML V1.0")
+_TOKEN = re.compile(r'#[^\n]*|"(?:[^"\\]|\\.)*"|[{}\[\](),|]|[^\s{}\[\](),|"#]+')
+_NUMBER = re.compile(r"^[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?$|^0[xX][0-9a-fA-F]+$")
+# Nodes without volume or without effect on collision geometry.
+IGNORED = {
+    "Info", "Label", "ShapeHints", "DrawStyle", "Complexity", "Normal", "NormalBinding", "MaterialBinding",
+    "TextureCoordinate2", "TextureCoordinateBinding", "TextureCoordinateDefault", "Texture2", "Texture2Transform",
+    "LightModel", "DirectionalLight", "PointLight", "SpotLight", "PerspectiveCamera", "OrthographicCamera",
+    "Font", "Environment", "PickStyle", "IndexedLineSet", "LineSet", "PointSet", "AsciiText", "Text2", "Text3",
+    "WWWInline", "Callback", "EventCallback", "Background", "NavigationInfo", "Viewpoint", "FontStyle",
+}
+GROUPS = {"Separator", "Group", "TransformSeparator", "Switch", "LOD", "LevelOfDetail", "WWWAnchor",
+          "Selection", "Annotation"}
+UNITS = {"METERS": 1.0, "CENTIMETERS": 1e-2, "MILLIMETERS": 1e-3, "MICROMETERS": 1e-6, "MICRONS": 1e-6,
+         "NANOMETERS": 1e-9, "ANGSTROMS": 1e-10, "KILOMETERS": 1e3, "FEET": 0.3048, "INCHES": 0.0254,
+         "POINTS": 0.0254 / 72, "YARDS": 0.9144, "MILES": 1609.344, "NAUTICAL_MILES": 1852.0}
+
+
+# ---------------------------------------------------------------------------
+# small rigid-transform helpers (wxyz quaternions, 4x4 column-vector matrices)
+
+def quat_to_mat(q) -> np.ndarray:
+    m = np.zeros(9)
+    q = np.asarray(q, dtype=float)
+    mujoco.mju_quat2Mat(m, q / np.linalg.norm(q))
+    return m.reshape(3, 3)
+
+
+def mat_to_quat(r) -> np.ndarray:
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(r, dtype=float).ravel())
+    return q if q[0] >= 0 else -q
+
+
+def axis_angle_quat(axis, angle) -> np.ndarray:
+    axis = np.asarray(axis, dtype=float)
+    n = np.linalg.norm(axis)
+    if n == 0 or angle == 0:
+        return np.array(IDENTITY)
+    return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis / n])
+
+
+def quat_axis_angle(q) -> tuple[np.ndarray, float]:
+    """(unit axis, angle in [0, pi]) of a wxyz quaternion; axis +z for the identity."""
+    q = np.asarray(q, dtype=float)
+    q = q / np.linalg.norm(q)
+    if q[0] < 0:
+        q = -q
+    s = np.linalg.norm(q[1:])
+    if s < 1e-15:
+        return np.array([0.0, 0.0, 1.0]), 0.0
+    return q[1:] / s, float(2 * np.arctan2(s, q[0]))
+
+
+def rigid(pos=(0, 0, 0), quat=IDENTITY) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = quat_to_mat(quat)
+    m[:3, 3] = pos
+    return m
+
+
+def _translate(t) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, 3] = t
+    return m
+
+
+def _scale(s) -> np.ndarray:
+    return np.diag([*np.broadcast_to(np.asarray(s, dtype=float), (3,)), 1.0])
+
+
+_Y_TO_Z = rigid(quat=axis_angle_quat([1, 0, 0], -np.pi / 2))  # maps +z onto +y
+
+
+def geom_from_affine(kind: str, size, M: np.ndarray, *, vertices=None, faces=None, rgba=None,
+                     name: str = "") -> Geom:
+    """The shape `kind`/`size` (canonical frame) after the affine map M.
+
+    Rotations, translations and per-axis scales keep primitives primitive;
+    shear, reflections or a non-uniform radial scale turn them into meshes.
+    """
+    L, t = np.asarray(M[:3, :3], dtype=float), np.asarray(M[:3, 3], dtype=float)
+    s = np.linalg.norm(L, axis=0)
+    kw = dict(rgba=rgba, name=name)
+    if kind == "mesh":
+        v = np.asarray(vertices, dtype=float) @ L.T + t
+        return Geom("mesh", (0, 0, 0), vertices=v, faces=faces, **kw)
+    size = np.asarray(size, dtype=float)
+    similar = (np.all(s > 0) and np.linalg.det(L) > 0
+               and np.allclose(L.T @ L, np.diag(s ** 2), atol=1e-9 * max(s.max() ** 2, 1e-300)))
+    if similar:
+        quat = mat_to_quat(L / s)
+        if kind == "box":
+            return Geom("box", tuple(size[:3] * s), t, quat, **kw)
+        if kind in ("sphere", "ellipsoid"):
+            radii = size[:3] * s if kind == "ellipsoid" else size[0] * s
+            if np.allclose(radii, radii[0], rtol=1e-12):
+                return Geom("sphere", (radii[0],), t, quat, **kw)
+            return Geom("ellipsoid", tuple(radii), t, quat, **kw)
+        if kind == "cylinder" and np.isclose(s[0], s[1], rtol=1e-12):
+            return Geom("cylinder", (size[0] * s[0], size[1] * s[2]), t, quat, **kw)
+    v, f = primitive_mesh(kind, size)
+    return Geom("mesh", (0, 0, 0), vertices=v @ L.T + t, faces=f, **kw)
+
+
+def primitive_mesh(kind: str, size) -> tuple[np.ndarray, np.ndarray]:
+    """Triangle mesh of a primitive in its canonical MuJoCo frame."""
+    import trimesh
+
+    size = np.asarray(size, dtype=float)
+    if kind == "box":
+        m = trimesh.creation.box(extents=2 * size[:3])
+    elif kind == "sphere":
+        m = trimesh.creation.icosphere(subdivisions=2, radius=size[0])
+    elif kind == "ellipsoid":
+        m = trimesh.creation.icosphere(subdivisions=2)
+        m.apply_scale(size[:3])
+    elif kind == "cylinder":
+        m = trimesh.creation.cylinder(radius=size[0], height=2 * size[1], sections=24)
+    elif kind == "capsule":
+        m = trimesh.creation.capsule(radius=size[0], height=2 * size[1], count=[12, 12])
+    else:
+        raise ValueError(f"no mesh for a {kind} geom")
+    return np.asarray(m.vertices, dtype=float), np.asarray(m.faces, dtype=np.int64)
+
+
+# ---------------------------------------------------------------------------
+# reading
+
+def read_text(path) -> str:
+    """File text as UTF-8, or Latin-1 where it is not valid UTF-8."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError as e:
+        raise UserError(f"{path}: cannot read model file: {e.strerror or e}") from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        return data.decode("latin-1")
+
+
+def is_inventor(path) -> bool:
+    """True when the file starts with an Inventor 2.x or VRML 1.0 header."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(64).lstrip(b"\xef\xbb\xbf")
+    except OSError:
+        return False
+    return any(head.startswith(h.encode()) for h in HEADERS)
+
+
+class _Node:
+    __slots__ = ("type", "fields", "children", "line")
+
+    def __init__(self, type_: str, line: int):
+        self.type, self.fields, self.children, self.line = type_, {}, [], line
+
+
+class _Parser:
+    def __init__(self, text: str, source: str):
+        self.source = source
+        self.tokens: list[tuple[str, int]] = [(m.group(0), m.start()) for m in _TOKEN.finditer(text)
+                                              if not m.group(0).startswith("#")]
+        self.text = text
+        self.i = 0
+        self.defs: dict[str, _Node] = {}
+
+    def line_of(self, pos: int) -> int:
+        return self.text.count("\n", 0, pos) + 1
+
+    def err(self, msg: str, pos: int | None = None) -> UserError:
+        if pos is None:
+            pos = self.tokens[min(self.i, len(self.tokens) - 1)][1] if self.tokens else 0
+        return UserError(f"{self.source}: line {self.line_of(pos)}: {msg}")
+
+    def peek(self, k: int = 0) -> str | None:
+        j = self.i + k
+        return self.tokens[j][0] if j < len(self.tokens) else None
+
+    def next(self) -> str:
+        if self.i >= len(self.tokens):
+            raise self.err("unexpected end of file")
+        tok = self.tokens[self.i][0]
+        self.i += 1
+        return tok
+
+    def expect(self, tok: str) -> None:
+        got = self.next()
+        if got != tok:
+            raise self.err(f"expected {tok!r}, found {got!r}", self.tokens[self.i - 1][1])
+
+    def parse_file(self) -> list[_Node]:
+        nodes = []
+        while self.peek() is not None:
+            nodes.append(self.parse_node())
+        return nodes
+
+    def parse_node(self) -> _Node:
+        pos = self.tokens[self.i][1] if self.i < len(self.tokens) else 0
+        tok = self.next()
+        if tok == "USE":
+            name = self.next()
+            if name not in self.defs:
+                raise self.err(f"USE of undefined node {name!r}", pos)
+            return self.defs[name]
+        name = None
+        if tok == "DEF":
+            name, tok = self.next(), self.next()
+        if not re.match(r"^[A-Za-z_][\w]*$", tok):
+            raise self.err(f"expected a node type, found {tok!r}", pos)
+        node = _Node(tok, self.line_of(pos))
+        if name is not None:
+            self.defs[name] = node
+        self.expect("{")
+        while True:
+            t = self.peek()
+            if t is None:
+                raise self.err(f"unclosed {{ of {node.type} node (line {node.line})")
+            if t == "}":
+                self.i += 1
+                return node
+            if t in ("DEF", "USE") or self.peek(1) == "{":
+                node.children.append(self.parse_node())
+                continue
+            self.i += 1
+            if t == "fields" and self.peek() == "[":  # extension-node field declarations
+                self._list()
+                continue
+            node.fields[t] = self._value()
+
+    def _list(self) -> list[str]:
+        self.expect("[")
+        out = []
+        while True:
+            t = self.next()
+            if t == "]":
+                return out
+            if t != ",":
+                out.append(t)
+
+    def _value(self) -> list[str]:
+        t = self.peek()
+        if t == "[":
+            return self._list()
+        if t == "(":
+            out = []
+            self.i += 1
+            while (t := self.next()) != ")":
+                out.append(t)
+            return out
+        out = []
+        while self.peek() is not None and _NUMBER.match(self.peek()):
+            out.append(self.next())
+        if not out and self.peek() not in (None, "{", "}", "[", "]"):
+            out.append(self.next())
+        return out
+
+
+def _floats(node: _Node, field: str, n: int | None, default, source: str) -> np.ndarray:
+    if field not in node.fields:
+        return np.asarray(default, dtype=float)
+    vals = node.fields[field]
+    try:
+        arr = np.array([float(int(v, 16)) if v.lower().startswith("0x") else float(v) for v in vals])
+    except ValueError:
+        raise UserError(f"{source}: line {node.line}: {node.type}.{field} must be numbers, got {' '.join(vals)!r}") from None
+    if n is not None and len(arr) < n:
+        raise UserError(f"{source}: line {node.line}: {node.type}.{field} needs {n} numbers, got {len(arr)}")
+    return arr
+
+
+class _State:
+    __slots__ = ("M", "rgba", "coords")
+
+    def __init__(self, M, rgba, coords):
+        self.M, self.rgba, self.coords = M, rgba, coords
+
+    def copy(self) -> "_State":
+        return _State(self.M.copy(), self.rgba, self.coords)
+
+
+def _faces_from_index(idx: np.ndarray, nverts: int, node: _Node, source: str) -> list[list[int]]:
+    faces, cur = [], []
+    for k in idx.astype(np.int64):
+        if k < 0:
+            if len(cur) >= 3:
+                faces.append(cur)
+            cur = []
+        else:
+            if k >= nverts:
+                raise UserError(f"{source}: line {node.line}: {node.type}.coordIndex {k} is out of range "
+                                f"(Coordinate3 has {nverts} points)")
+            cur.append(int(k))
+    if len(cur) >= 3:
+        faces.append(cur)
+    return faces
+
+
+def _mesh_geom(points: np.ndarray, polys: list[list[int]], st: _State, name: str, node: _Node, source: str):
+    if not polys:
+        return None
+    used = sorted({k for p in polys for k in p})
+    remap = {k: i for i, k in enumerate(used)}
+    tris = [[remap[p[0]], remap[p[j]], remap[p[j + 1]]] for p in polys for j in range(1, len(p) - 1)]
+    v = points[used]
+    if len(v) < 3:
+        return None
+    v = _thicken(v)
+    g = geom_from_affine("mesh", None, st.M, vertices=v, faces=np.array(tris) if len(v) == len(used) else None,
+                         rgba=st.rgba, name=name)
+    return g
+
+
+def _thicken(v: np.ndarray) -> np.ndarray:
+    """Give a flat point set a little thickness so that it has a convex volume.
+
+    Kautham collides surfaces; MuJoCo needs convex solids. A planar face set
+    (a wall drawn as one polygon, say) gets a twin 0.1 % of its size away.
+    """
+    c = v - v.mean(0)
+    _, s, vt = np.linalg.svd(c, full_matrices=False)
+    if len(v) >= 4 and s[-1] > 1e-9 * max(s[0], 1e-300):
+        return v
+    extent = float(np.ptp(v, axis=0).max()) or 1.0
+    n = vt[-1] if len(s) == 3 else np.cross(vt[0], vt[1] if len(vt) > 1 else [0, 0, 1.0])
+    return np.concatenate([v, v + 1e-3 * extent * n / np.linalg.norm(n)])
+
+
+def parse(text: str, source: str = "<inventor>") -> list[Geom]:
+    """Shapes of an Inventor 2.1 / VRML 1.0 ASCII scene graph, in the file's frame."""
+    head = text.lstrip("\ufeff").lstrip()
+    if head.startswith("#VRML V2") or head.startswith("#VRML V2.0"):
+        raise UserError(f"{source}: VRML 2.0 is not supported (convert it to Inventor 2.1 or STL/OBJ)")
+    if not any(head.startswith(h) for h in HEADERS):
+        raise UserError(f"{source}: not an Inventor file (expected a '#Inventor V2.1 ascii' header)")
+    if head.split("\n", 1)[0].split()[-1:] == ["binary"]:
+        raise UserError(f"{source}: binary Inventor files are not supported (save it as ASCII)")
+    p = _Parser(text, source)
+    roots = p.parse_file()
+    out: list[Geom] = []
+    st = _State(np.eye(4), None, np.zeros((0, 3)))
+    for root in roots:
+        _walk(root, st, out, source, set())
+    return out
+
+
+def load(path) -> list[Geom]:
+    """Shapes of an Inventor file on disk (see `parse`)."""
+    return parse(read_text(path), str(path))
+
+
+def _walk(node: _Node, st: _State, out: list[Geom], source: str, stack: set) -> None:
+    t = node.type
+    if id(node) in stack:
+        raise UserError(f"{source}: line {node.line}: {t} node contains itself")
+    f = lambda field, n, default: _floats(node, field, n, default, source)  # noqa: E731
+    name = f"{t}{len(out)}"
+    if t in GROUPS:
+        children = node.children
+        if t == "Switch":
+            which = int(f("whichChild", 1, [-1])[0])
+            children = node.children if which == -3 else ([node.children[which]] if 0 <= which < len(node.children) else [])
+        elif t in ("LOD", "LevelOfDetail") and children:
+            children = children[:1]  # the most detailed level
+        inner = st.copy() if t in ("Separator", "TransformSeparator", "LOD", "LevelOfDetail", "Selection") else st
+        stack.add(id(node))
+        for c in children:
+            _walk(c, inner, out, source, stack)
+        stack.discard(id(node))
+        if t == "TransformSeparator":  # scopes only the transform
+            st.rgba, st.coords = inner.rgba, inner.coords
+        return
+    if t == "Translation":
+        st.M = st.M @ _translate(f("translation", 3, [0, 0, 0])[:3])
+    elif t == "Rotation":
+        r = f("rotation", 4, [0, 0, 1, 0])
+        st.M = st.M @ rigid(quat=axis_angle_quat(r[:3], r[3]))
+    elif t == "RotationXYZ":
+        axis = {"X": [1, 0, 0], "Y": [0, 1, 0], "Z": [0, 0, 1]}.get((node.fields.get("axis") or ["X"])[0])
+        if axis is None:
+            raise UserError(f"{source}: line {node.line}: RotationXYZ.axis must be X, Y or Z")
+        st.M = st.M @ rigid(quat=axis_angle_quat(axis, f("angle", 1, [0])[0]))
+    elif t == "Scale":
+        st.M = st.M @ _scale(f("scaleFactor", 3, [1, 1, 1])[:3])
+    elif t == "Units":
+        u = (node.fields.get("units") or ["METERS"])[0]
+        if u not in UNITS:
+            raise UserError(f"{source}: line {node.line}: unknown Units.units {u!r}")
+        st.M = st.M @ _scale(UNITS[u])
+    elif t == "Transform":
+        T = _translate(f("translation", 3, [0, 0, 0])[:3])
+        r = f("rotation", 4, [0, 0, 1, 0])
+        so = f("scaleOrientation", 4, [0, 0, 1, 0])
+        C = _translate(f("center", 3, [0, 0, 0])[:3])
+        SO = rigid(quat=axis_angle_quat(so[:3], so[3]))
+        st.M = (st.M @ T @ C @ rigid(quat=axis_angle_quat(r[:3], r[3])) @ SO
+                @ _scale(f("scaleFactor", 3, [1, 1, 1])[:3]) @ np.linalg.inv(SO) @ np.linalg.inv(C))
+    elif t == "MatrixTransform":
+        m = f("matrix", 16, np.eye(4).ravel())
+        st.M = st.M @ m[:16].reshape(4, 4).T  # Inventor matrices act on row vectors
+    elif t == "ResetTransform":
+        st.M = np.eye(4)
+    elif t in ("Material", "BaseColor"):
+        col = f("diffuseColor" if t == "Material" else "rgb", None, [0.8, 0.8, 0.8])
+        alpha = 1.0 - float(f("transparency", None, [0.0])[:1].sum()) if t == "Material" else 1.0
+        if len(col) >= 3:
+            st.rgba = (float(col[0]), float(col[1]), float(col[2]), float(np.clip(alpha, 0.0, 1.0)))
+    elif t == "Coordinate3":
+        pts = f("point", None, [])
+        if len(pts) % 3:
+            raise UserError(f"{source}: line {node.line}: Coordinate3.point needs x y z triples")
+        st.coords = pts.reshape(-1, 3)
+    elif t == "Cube":
+        size = [f("width", 1, [2])[0] / 2, f("height", 1, [2])[0] / 2, f("depth", 1, [2])[0] / 2]
+        if min(size) <= 0:
+            raise UserError(f"{source}: line {node.line}: Cube sizes must be positive")
+        out.append(geom_from_affine("box", size, st.M, rgba=st.rgba, name=name))
+    elif t == "Sphere":
+        r = f("radius", 1, [1])[0]
+        if r <= 0:
+            raise UserError(f"{source}: line {node.line}: Sphere.radius must be positive")
+        out.append(geom_from_affine("sphere", [r], st.M, rgba=st.rgba, name=name))
+    elif t == "Cylinder":
+        r, h = f("radius", 1, [1])[0], f("height", 1, [2])[0]
+        if r <= 0 or h <= 0:
+            raise UserError(f"{source}: line {node.line}: Cylinder radius and height must be positive")
+        out.append(geom_from_affine("cylinder", [r, h / 2], st.M @ _Y_TO_Z, rgba=st.rgba, name=name))
+    elif t == "Cone":
+        import trimesh
+
+        r, h = f("bottomRadius", 1, [1])[0], f("height", 1, [2])[0]
+        if r <= 0 or h <= 0:
+            raise UserError(f"{source}: line {node.line}: Cone bottomRadius and height must be positive")
+        m = trimesh.creation.cone(radius=r, height=h, sections=24)  # base at z=0, apex at z=h
+        v = np.asarray(m.vertices) - [0, 0, h / 2]
+        out.append(geom_from_affine("mesh", None, st.M @ _Y_TO_Z, vertices=v, faces=m.faces, rgba=st.rgba, name=name))
+    elif t == "IndexedFaceSet":
+        idx = f("coordIndex", None, [])
+        g = _mesh_geom(st.coords, _faces_from_index(idx, len(st.coords), node, source), st, name, node, source)
+        if g is not None:
+            out.append(g)
+    elif t == "FaceSet":
+        counts = f("numVertices", None, [])
+        start = int(f("startIndex", 1, [0])[0])
+        polys, k = [], start
+        for c in counts.astype(int):
+            if c < 0:  # -1 means "all remaining"
+                c = len(st.coords) - k
+            if k + c > len(st.coords):
+                raise UserError(f"{source}: line {node.line}: FaceSet.numVertices exceeds the Coordinate3 points")
+            polys.append(list(range(k, k + c)))
+            k += c
+        g = _mesh_geom(st.coords, polys, st, name, node, source)
+        if g is not None:
+            out.append(g)
+    elif t == "IndexedTriangleStripSet":
+        idx = f("coordIndex", None, [])
+        strips = _faces_from_index(idx, len(st.coords), node, source)
+        tris = [[s[j], s[j + 1], s[j + 2]] if j % 2 == 0 else [s[j + 1], s[j], s[j + 2]]
+                for s in strips for j in range(len(s) - 2)]
+        g = _mesh_geom(st.coords, tris, st, name, node, source)
+        if g is not None:
+            out.append(g)
+    elif t in IGNORED:
+        pass
+    else:
+        raise UserError(f"{source}: line {node.line}: unsupported Inventor node {t!r}")
+
+
+# ---------------------------------------------------------------------------
+# writing
+
+def _r(x) -> str:
+    return repr(float(x))
+
+
+def _pose_lines(pos, quat, ind: str) -> list[str]:
+    lines = []
+    if any(v != 0 for v in pos):
+        lines.append(f"{ind}Translation {{ translation {' '.join(_r(v) for v in pos)} }}")
+    axis, angle = quat_axis_angle(quat)
+    if angle != 0:
+        lines.append(f"{ind}Rotation {{ rotation {' '.join(_r(v) for v in axis)} {_r(angle)} }}")
+    return lines
+
+
+def dumps(geoms) -> str:
+    """An Inventor 2.1 ASCII file holding `geoms`, one Separator each."""
+    from scipy.spatial import ConvexHull
+
+    lines = ["#Inventor V2.1 ascii", "", "Separator {"]
+    for g in geoms:
+        ind = "    "
+        lines.append("  Separator {")
+        if g.rgba is not None:
+            r, gr, b, a = g.rgba
+            lines.append(f"{ind}Material {{ diffuseColor {_r(r)} {_r(gr)} {_r(b)} transparency {_r(1 - a)} }}")
+        lines += _pose_lines(g.pos, g.quat, ind)
+        s = g.size
+        if g.kind == "box":
+            lines.append(f"{ind}Cube {{ width {_r(2 * s[0])} height {_r(2 * s[1])} depth {_r(2 * s[2])} }}")
+        elif g.kind == "sphere":
+            lines.append(f"{ind}Sphere {{ radius {_r(s[0])} }}")
+        elif g.kind == "ellipsoid":
+            lines.append(f"{ind}Scale {{ scaleFactor {_r(s[0])} {_r(s[1])} {_r(s[2])} }}")
+            lines.append(f"{ind}Sphere {{ radius 1.0 }}")
+        elif g.kind == "cylinder":
+            lines.append(f"{ind}Rotation {{ rotation 1.0 0.0 0.0 {_r(np.pi / 2)} }}")
+            lines.append(f"{ind}Cylinder {{ radius {_r(s[0])} height {_r(2 * s[1])} }}")
+        elif g.kind in ("mesh", "capsule"):
+            if g.kind == "capsule":
+                v, fc = primitive_mesh("capsule", s)
+            else:
+                v, fc = g.vertices, g.faces
+                if fc is None:
+                    hull = ConvexHull(v)
+                    fc = hull.simplices
+            pts = ",\n".join(f"{ind}    {_r(a)} {_r(b)} {_r(c)}" for a, b, c in v)
+            idx = ",\n".join(f"{ind}    {int(a)}, {int(b)}, {int(c)}, -1" for a, b, c in fc)
+            lines += [f"{ind}Coordinate3 {{ point [", pts, f"{ind}] }}",
+                      f"{ind}IndexedFaceSet {{ coordIndex [", idx, f"{ind}] }}"]
+        else:
+            raise UserError(f"a {g.kind} geom cannot be written to an Inventor file")
+        lines.append("  }")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
