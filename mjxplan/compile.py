@@ -143,12 +143,12 @@ def _add_robot(spec: mujoco.MjSpec, robot: Robot, k: int, margin: float) -> None
     if robot.self_collision:
         contype, conaff = 1 | (1 << (k + 1)), 1 << (k + 1)
     if robot.mobile == "fixed":
-        base = spec.worldbody.add_body(name=prefix + "base", pos=list(robot.base_pos), quat=list(robot.base_quat))
+        base = spec.worldbody.add_body(name=prefix + "_base", pos=list(robot.base_pos), quat=list(robot.base_quat))
     else:
         height = [0.0, 0.0, robot.base_pos[2]] if robot.mobile in ("R2", "SE2") else [0.0, 0.0, 0.0]
-        carrier = spec.worldbody.add_body(name=prefix + "carrier", pos=height)
+        carrier = spec.worldbody.add_body(name=prefix + "_carrier", pos=height)
         _base_joints(carrier, robot.mobile, prefix)
-        base = carrier.add_body(name=prefix + "base", quat=list(robot.base_quat))
+        base = carrier.add_body(name=prefix + "_base", quat=list(robot.base_quat))
     for i, g in enumerate(robot.geoms):
         _add_geom(spec, base, g, contype, conaff, margin, name=f"{prefix}g{i}")
     if robot.mjcf is not None:
