@@ -51,7 +51,7 @@ from ..errors import UserError
 from ..scene import IDENTITY, Geom, Obstacle, Query, Robot, Scene
 from ..spaces import Space, wrap_angle
 from . import inventor, models, register_family
-from .inventor import axis_angle_quat, mat_to_quat, quat_axis_angle, quat_to_mat
+from .inventor import axis_angle_quat, quat_axis_angle, quat_to_mat
 
 log = logging.getLogger("mjxplan")
 
@@ -381,7 +381,7 @@ class _Body:
         return list(SE3_DOFS) + [j.link for j in self.joints]
 
 
-def _read_body(el, kind: str, models_dir: Path, roots, source: str) -> _Body:
+def _read_body(el, kind: str, models_dir: Path, roots, source: str, cache: dict) -> _Body:
     attr = "robot" if kind == "Robot" else "obstacle"
     ref = el.get(attr)
     where = f"line {el.sourceline}: <{kind} {attr}={ref!r}>"
@@ -408,19 +408,18 @@ def _read_body(el, kind: str, models_dir: Path, roots, source: str) -> _Body:
         if v not in ("true", "false", "1", "0"):
             raise UserError(f"{source}: line {coll.sourceline}: <Collision enabled={v!r}> must be true or false")
         active = v in ("true", "1")
-    joints = _model_joints(path, roots, scale)
+    joints = _compiled(cache, path, tuple(roots), scale).joints
     name = kname.get("name") if kname is not None and kname.get("name") else _model_name(path)
     return _Body(kind, name, ref, path, scale, _read_home(el, source), _read_limits(el, source), joints, active,
                  el.sourceline, extra)
 
 
-@functools.lru_cache(maxsize=64)
-def _compiled(path: Path, roots: tuple, scale: float, values: tuple) -> models.Model:
-    return models.load_model(path, list(roots), scale, dict(values))
-
-
-def _model_joints(path: Path, roots, scale) -> tuple:
-    return _compiled(path, tuple(roots), scale, ()).joints
+def _compiled(cache: dict, path: Path, roots: tuple, scale: float, values: tuple = ()) -> models.Model:
+    """A model compiled once per load (obstacles often share one file)."""
+    key = (path, roots, scale, values)
+    if key not in cache:
+        cache[key] = models.load_model(path, list(roots), scale, dict(values))
+    return cache[key]
 
 
 def _model_name(path: Path) -> str:
@@ -512,8 +511,9 @@ def load(path, models_dir=None) -> Scene:
     robots = root.findall("Robot")
     if len(robots) != 1:
         raise UserError(f"{source}: expected exactly one <Robot>, found {len(robots)}")
-    rbody = _read_body(robots[0], "Robot", mdir, roots, source)
-    obodies = [_read_body(el, "Obstacle", mdir, roots, source) for el in root.findall("Obstacle")]
+    cache: dict = {}
+    rbody = _read_body(robots[0], "Robot", mdir, roots, source, cache)
+    obodies = [_read_body(el, "Obstacle", mdir, roots, source, cache) for el in root.findall("Obstacle")]
     seen: dict[str, int] = {}
     for b in obodies:  # Kautham would confuse same-named obstacles; keep scene names unique
         if b.name in seen:
@@ -554,9 +554,9 @@ def load(path, models_dir=None) -> Scene:
 
     # obstacles at the first query's InitObs
     init_obs = queries[0]["init_obs"] if queries else [0.5] * len(onames)
-    obstacles = [_make_obstacle(b, d, init_obs, roots) for b, d in zip(obodies, omaps)]
+    obstacles = [_make_obstacle(b, d, init_obs, roots, cache) for b, d in zip(obodies, omaps)]
 
-    robot = _make_robot(rbody, m, info, roots)
+    robot = _make_robot(rbody, m, info, roots, cache)
     space = _make_space(m, info, rbody)
     meta_k = {"problem": root.get("name") or path.stem, "file": source, "models_dir": str(mdir),
               "robot": rmap, "space": info, "obstacles": omaps, "obstacle_controls": list(onames),
@@ -653,7 +653,7 @@ def _fixed_joint_values(body: _Body, m: Mapping, p) -> dict:
     return {j.name: float(v) for j, v in zip(body.joints, joints) if j.movable}
 
 
-def _make_obstacle(body: _Body, d: dict, init_obs, roots) -> Obstacle:
+def _make_obstacle(body: _Body, d: dict, init_obs, roots, cache: dict) -> Obstacle:
     m = Mapping(d)
     if d.get("static"):
         pos, quat = np.asarray(body.home[:3], dtype=float), home_quat(*body.home[3:7])
@@ -662,11 +662,11 @@ def _make_obstacle(body: _Body, d: dict, init_obs, roots) -> Obstacle:
         p = m.params(init_obs)
         pos, quat, _ = m.pose(p)
         values = tuple(sorted(_fixed_joint_values(body, m, p).items()))
-    model = _compiled(body.model_path, tuple(roots), body.scale, values)
+    model = _compiled(cache, body.model_path, tuple(roots), body.scale, values)
     return Obstacle(body.name, model.geoms, pos=pos, quat=quat, movable=not d.get("static"), active=body.active)
 
 
-def _make_robot(body: _Body, m: Mapping, info: dict, roots) -> Robot:
+def _make_robot(body: _Body, m: Mapping, info: dict, roots, cache: dict) -> Robot:
     p = m.o.clip(0, 1)  # parameters not driven by any control sit at their offsets
     pos, quat, _ = m.pose(p)
     kind = info["kind"]
@@ -678,7 +678,7 @@ def _make_robot(body: _Body, m: Mapping, info: dict, roots) -> Robot:
         return models.robot_from_urdf(body.model_path, "fixed", planned, base_pos=pos, base_quat=quat,
                                       joint_values={k: v for k, v in fixed.items() if k not in planned}, **extra)
     values = _fixed_joint_values(body, m, p)
-    model = _compiled(body.model_path, tuple(roots), body.scale, tuple(sorted(values.items())))
+    model = _compiled(cache, body.model_path, tuple(roots), body.scale, tuple(sorted(values.items())))
     lo, hi = m.position_box()
     if kind in ("R2", "R3"):
         return Robot(body.name, geoms=model.geoms, mobile=kind, base_pos=(0.0, 0.0, lo[2] if kind == "R2" else 0.0),

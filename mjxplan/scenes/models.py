@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import io
 import logging
+import os
 import re
 import struct
 from dataclasses import dataclass, field
@@ -63,6 +64,7 @@ def safe_parse_xml(path=None, text: str | bytes | None = None, what: str = "XML"
         raise UserError(f"{src}: cannot read {what} file: {e.strerror or e}") from None
     except etree.XMLSyntaxError as e:
         msg = str(e).splitlines()[0] if str(e) else "syntax error"
+        msg = re.sub(r" \(<string>, line \d+\)$", "", msg)
         raise UserError(f"{src}: malformed {what}: {msg}") from None
     for el in root.iter():
         if not isinstance(el.tag, str):  # an unexpanded entity reference
@@ -80,7 +82,7 @@ def check_inside(path: Path, roots, source: str, element: str) -> Path:
         except ValueError:
             continue
     shown = ", ".join(str(Path(r)) for r in roots)
-    raise UserError(f"{source}: {element}: path {path} escapes the allowed folders ({shown})")
+    raise UserError(f"{source}: {element}: path {os.path.normpath(path)} escapes the allowed folders ({shown})")
 
 
 def resolve_ref(ref: str, base: Path, roots, source: str, element: str) -> Path:
@@ -188,9 +190,10 @@ def _read_mesh(path: Path) -> list[tuple[np.ndarray, np.ndarray]]:
         for node in obj.graph.nodes_geometry:
             T, gname = obj.graph[node]
             g = obj.geometry[gname]
-            if isinstance(g, trimesh.Trimesh) and len(g.faces):
+            if isinstance(g, trimesh.Trimesh) and len(g.faces) and len(g.vertices) >= 4:
                 parts.append((np.asarray(g.vertices) @ T[:3, :3].T + T[:3, 3], np.asarray(g.faces)))
     elif isinstance(obj, trimesh.Trimesh):
+        obj.merge_vertices()  # STL repeats vertices per facet; parts are found on the welded mesh
         pieces = obj.split(only_watertight=False) if len(obj.faces) else []
         if 1 < len(pieces) <= MAX_SPLIT:
             parts = [(np.asarray(p.vertices), np.asarray(p.faces)) for p in pieces]
@@ -378,6 +381,7 @@ class _Assets:
     def __init__(self):
         self.data: dict[str, bytes] = {}
         self.verts: dict[str, np.ndarray] = {}
+        self.joint_of: dict[str, str] = {}  # URDF child link -> joint name (fixed joints vanish in MuJoCo)
 
     def add(self, vertices: np.ndarray, faces: np.ndarray | None) -> str:
         v = np.asarray(vertices, dtype=float)
@@ -482,6 +486,9 @@ def prepare_urdf(path: Path, roots, scale: float = 1.0):
                 idx += 1
                 k += 1
     for joint in root.findall("joint"):
+        child = joint.find("child")
+        if child is not None and child.get("link"):
+            assets.joint_of[child.get("link")] = joint.get("name") or f"{child.get('link')}_joint"
         origin = joint.find("origin")
         if origin is not None and scale != 1.0:
             origin.set("xyz", _fmt(scale * _floats(origin, "xyz", 3, [0, 0, 0], source)))
@@ -610,8 +617,14 @@ def model_geoms(model: mujoco.MjModel, data: mujoco.MjData, source: str) -> list
     return out
 
 
-def _joints(model: mujoco.MjModel, source: str) -> list[JointInfo]:
+def _joints(model: mujoco.MjModel, source: str, joint_of: dict | None = None) -> list[JointInfo]:
+    """One entry per non-root link, in body order (Kautham's DOFs): moving joints and fixed links."""
     out = []
+    top = {b for b in range(1, model.nbody) if model.body_parentid[b] == 0}
+    for b in range(1, model.nbody):
+        if b not in top and not model.body_jntnum[b]:
+            link = model.body(b).name
+            out.append((b, JointInfo((joint_of or {}).get(link, f"{link}_fixed"), link, "fixed", 0.0, 0.0)))
     hinge, slide = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
     for j in range(model.njnt):
         t = int(model.jnt_type[j])
@@ -625,9 +638,9 @@ def _joints(model: mujoco.MjModel, source: str) -> list[JointInfo]:
                 lo, hi = -2 * np.pi, 2 * np.pi  # Kautham's range for continuous joints
             else:
                 lo, hi = 0.0, 0.0
-        out.append(JointInfo(jname, model.body(model.jnt_bodyid[j]).name,
-                             "hinge" if t == hinge else "slide", lo, hi))
-    return out
+        out.append((int(model.jnt_bodyid[j]), JointInfo(jname, model.body(model.jnt_bodyid[j]).name,
+                                                         "hinge" if t == hinge else "slide", lo, hi)))
+    return [j for _, j in sorted(out, key=lambda bj: bj[0])]
 
 
 def load_model(path, roots=None, scale: float = 1.0, joint_values: dict | None = None) -> Model:
@@ -644,9 +657,11 @@ def load_model(path, roots=None, scale: float = 1.0, joint_values: dict | None =
         return Model(name, tuple(assets), (), None, source)
     _configure(spec)
     model = _compile(spec, source)
-    joints = _joints(model, source)
+    joints = _joints(model, source, getattr(assets, "joint_of", None))
     data = mujoco.MjData(model)
     for jn, v in (joint_values or {}).items():
+        if any(j.name == jn and j.kind == "fixed" for j in joints):
+            continue
         try:
             data.qpos[model.jnt_qposadr[model.joint(jn).id]] = v
         except KeyError:
@@ -656,7 +671,7 @@ def load_model(path, roots=None, scale: float = 1.0, joint_values: dict | None =
     if not geoms:
         raise UserError(f"{source}: the model has no collision geometry")
     mjcf = None
-    if joints:
+    if any(j.kind != "fixed" for j in joints):
         for mesh in spec.meshes:
             if mesh.file in assets.verts:
                 mesh.uservert = assets.verts[mesh.file].ravel().tolist()
@@ -710,16 +725,17 @@ def robot_from_urdf(path, mobile: str = "fixed", joints=None, scale: float = 1.0
     """
     model = load_model(path, roots, scale, joint_values)
     rname = name or model.name
-    if mobile != "fixed" or not model.joints:
+    moving = [j for j in model.joints if j.kind != "fixed"]
+    if mobile != "fixed" or not moving:
         if mobile == "fixed" and joints:
             raise UserError(f"{path}: the model has no joints to plan")
         return Robot(rname, geoms=model.geoms, mobile=mobile, base_pos=base_pos, base_quat=base_quat)
-    known = {j.name: j for j in model.joints}
-    planned = tuple(joints) if joints is not None else tuple(j.name for j in model.joints if j.movable)
+    known = {j.name: j for j in moving}
+    planned = tuple(joints) if joints is not None else tuple(j.name for j in moving if j.movable)
     for j in planned:
         if j not in known:
             raise UserError(f"{path}: the model has no joint {j!r}; its joints: {', '.join(known)}")
-    fixed = {j.name: float((joint_values or {}).get(j.name, 0.0)) for j in model.joints if j.name not in planned}
+    fixed = {j.name: float((joint_values or {}).get(j.name, 0.0)) for j in moving if j.name not in planned}
     mjcf = freeze_joints(model.mjcf, fixed)
     sc = len(planned) > 1 if self_collision is None else self_collision
     return Robot(rname, mjcf=mjcf, mobile="fixed", joints=planned, base_pos=base_pos, base_quat=base_quat,
