@@ -463,3 +463,19 @@ def test_demo_ur5_by_hand():
     down[1] = np.pi / 2  # shoulder lift: the arm swings down into the table
     assert not ch.valid_one(down)
     assert ch.motions_valid(np.array([s.query.start]), np.array([s.query.start]), 0.01).all()
+
+
+@needs_shared
+@pytest.mark.parametrize("path", DEMO_FILES, ids=[p.stem for p in DEMO_FILES])
+def test_every_demo_is_solvable(path):
+    """The strongest convention check: Kautham's demo queries have collision-free paths here too."""
+    from mjxplan.experts import ExpertConfig, make_expert
+
+    s = kautham.load(path)
+    ch = _checker(s)
+    r = make_expert(ch, ExpertConfig(planner="RRTConnect", time_limit=20.0)).solve(
+        np.asarray(s.query.start), np.asarray(s.query.goal), seed=0)
+    assert r.solved
+    path_ = np.asarray(r.path)
+    assert np.allclose(path_[0], s.query.start) and np.allclose(path_[-1], s.query.goal)
+    assert ch.paths_valid(path_[None], np.array([len(path_)]), 0.002)[0]

@@ -28,7 +28,13 @@ The planning space follows from which parameters the controls move: a
 translating rigid robot is R2 (planar) or R3, one that also yaws is SE2, a
 free-flyer is SE3, a fixed-base arm is R^n of its controlled joints.
 Configurations are world coordinates (x, y[, z][, yaw | qx qy qz qw]) or
-joint values; `controls_to_config` / `config_to_controls` convert.
+joint values, in the problem's own units; `controls_to_config` /
+`config_to_controls` convert (the latter by least squares when controls
+are coupled). The space's bounds are the bounding box of what the controls
+reach, which is larger than the reachable set when Home is rotated or the
+controls mix axes. Everything the conversions need (control matrices,
+offsets, limits, Home, all queries) is kept, JSON-ready, in
+`scene.meta["kautham"]`; the planner in `scene.meta["planner"]`.
 
 Kautham collides triangle surfaces; MuJoCo collides convex solids. An
 obstacle shape that fully encloses the robot at the query's start (a
@@ -857,7 +863,10 @@ def _load_cached(path: str, mtime: float, models_dir: str) -> Scene:
 @register_family("kautham")
 @dataclass(frozen=True)
 class KauthamProblem:
-    """A scene read from a Kautham problem file (every seed gives the same scene)."""
+    """A scene read from a Kautham problem file (every seed gives the same scene).
+
+    The scene is read once per process and problem-file modification time.
+    """
 
     problem: str = field(default="", metadata={"help": "path of the Kautham problem XML file"})
     models_dir: str = field(default="", metadata={"help": "folder the robot=/obstacle= paths resolve against "
@@ -1091,8 +1100,13 @@ def _xml_text(s: str) -> str:
 
 
 def _write_all(files: dict[Path, str]) -> None:
-    """Write every file or none: on any error, remove what was written and folders created."""
-    written, made = [], []
+    """Write every file or none.
+
+    Each file is first staged under a temporary name beside its target;
+    only when all are staged are they renamed into place. On an error the
+    staged files and any folders made for them are removed.
+    """
+    staged, made = [], []
     try:
         for p, text in files.items():
             for d in reversed([p.parent, *p.parent.parents]):
@@ -1101,11 +1115,12 @@ def _write_all(files: dict[Path, str]) -> None:
                     made.append(d)
             tmp = p.with_name(p.name + ".tmp-mjxplan")
             tmp.write_text(text, encoding="utf-8")
+            staged.append((tmp, p))
+        for tmp, p in staged:
             os.replace(tmp, p)
-            written.append(p)
     except OSError as e:
-        for p in written:
-            p.unlink(missing_ok=True)
+        for tmp, _ in staged:
+            tmp.unlink(missing_ok=True)
         for d in reversed(made):
             shutil.rmtree(d, ignore_errors=True)
         raise UserError(f"cannot write Kautham problem files: {e}") from None
