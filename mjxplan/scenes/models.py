@@ -176,11 +176,13 @@ def load_mesh(path) -> list[tuple[np.ndarray, np.ndarray]]:
 def _read_mesh(path: Path) -> list[tuple[np.ndarray, np.ndarray]]:
     import trimesh
 
+    scale = 1.0
     if path.suffix.lower() == ".dae" or sniff_collada(path):
         try:
             import collada  # noqa: F401  (trimesh's COLLADA reader needs pycollada)
         except ImportError:
             return read_collada(path)
+        scale = collada_unit(path)  # trimesh leaves vertices in the asset's unit
     try:
         obj = trimesh.load(str(path), process=False)
     except Exception as e:  # trimesh raises many kinds of errors on bad files
@@ -201,7 +203,15 @@ def _read_mesh(path: Path) -> list[tuple[np.ndarray, np.ndarray]]:
             parts = [(np.asarray(obj.vertices), np.asarray(obj.faces))]
     if not parts:
         raise UserError(f"{path}: the mesh has no triangles")
-    return [(v.astype(float), f.astype(np.int64)) for v, f in parts]
+    return [(scale * v.astype(float), f.astype(np.int64)) for v, f in parts]
+
+
+def collada_unit(path: Path) -> float:
+    """Metres per unit of a COLLADA asset (`<asset><unit meter=...>`), 1 when absent."""
+    root = safe_parse_xml(path, what="COLLADA")
+    ns = root.tag[: root.tag.index("}") + 1] if root.tag.startswith("{") else ""
+    unit = root.find(f"{ns}asset/{ns}unit")
+    return float(unit.get("meter", "1")) if unit is not None else 1.0
 
 
 def sniff_collada(path: Path) -> bool:
@@ -222,8 +232,7 @@ def read_collada(path: Path) -> list[tuple[np.ndarray, np.ndarray]]:
     root = safe_parse_xml(path, what="COLLADA")
     ns = root.tag[: root.tag.index("}") + 1] if root.tag.startswith("{") else ""
     q = lambda tag: f"{ns}{tag}"  # noqa: E731
-    unit = root.find(f"{q('asset')}/{q('unit')}")
-    meter = float(unit.get("meter", "1")) if unit is not None else 1.0
+    meter = collada_unit(path)
     ids = {el.get("id"): el for el in root.iter() if isinstance(el.tag, str) and el.get("id")}
 
     def floats(el):
