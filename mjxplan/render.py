@@ -116,8 +116,12 @@ def draw_scene(scene: Scene, ax=None, paths=(), start=None, goal=None, title: st
     lo, hi = np.array(scene.bounds_low), np.array(scene.bounds_high)
     colors = path_colors or ["tab:blue", "tab:orange", "tab:purple", "tab:brown", "tab:cyan"]
     if planar:
-        for mesh in drawer.meshes():
-            _footprint(ax, mesh, facecolor="0.55", edgecolor="0.25", lw=0.6)
+        probe = start if start is not None else scene.space.sample(np.random.default_rng(0), 1)[0]
+        robot_z = min(m.vertices[:, 2].min() for m in drawer.meshes(probe, robot=True))
+        # floors and plates under the robot are drawn light, first; obstacles in its way dark, on top
+        for mesh in sorted(drawer.meshes(), key=lambda m: m.vertices[:, 2].max()):
+            low = mesh.vertices[:, 2].max() <= robot_z + 1e-9
+            _footprint(ax, mesh, facecolor="0.93" if low else "0.55", edgecolor="0.7" if low else "0.25", lw=0.6)
         for i, path in enumerate(paths):
             path = np.asarray(path)
             c = colors[i % len(colors)]
