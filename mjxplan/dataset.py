@@ -10,13 +10,17 @@
         [controls, durations] for kinodynamic/physics paths (optional)
 
 Shards are written to a temporary name and renamed, so a reader never sees
-half a shard. Arrays load without pickle.
+half a shard. Arrays load without pickle. A shard's bytes depend only on its
+contents (zip entries carry a fixed date, see `npz_bytes`), so the same
+config and seed give byte-identical shards, whatever the number of workers.
 """
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -27,6 +31,7 @@ from .errors import UserError
 from .scene import Scene
 
 MANIFEST = "manifest.json"
+STATS = "stats.json"
 SHARDS = "shards"
 
 
@@ -67,15 +72,37 @@ def atomic_write_json(path: Path, obj) -> None:
     atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode())
 
 
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # zip's epoch: entries never carry the time of writing
+
+
+def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """An .npz archive (readable by np.load) whose bytes depend only on the arrays.
+
+    np.savez stamps every zip entry with the current time, so two runs of the
+    same generation would differ; here entries are stored uncompressed, in
+    the given order, with a fixed date and mode.
+    """
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
+        for name, a in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=ZIP_DATE)
+            info.external_attr = 0o644 << 16
+            body = io.BytesIO()
+            np.lib.format.write_array(body, np.asanyarray(a), allow_pickle=False)
+            zf.writestr(info, body.getvalue())
+    return buf.getvalue()
+
+
+def shard_bytes(scene: Scene, paths: list[np.ndarray], meta: list[dict], **extra: np.ndarray) -> bytes:
+    """The bytes of one environment's shard (see the module docstring for its arrays)."""
+    arr, lengths = pad_paths([np.asarray(p, dtype=np.float64) for p in paths], scene.space.dim)
+    return npz_bytes({"scene": np.array(json.dumps(scene.to_dict(), sort_keys=True)), "paths": arr,
+                      "lengths": lengths, "meta": np.array(json.dumps(meta, sort_keys=True)), **extra})
+
+
 def write_shard(path: Path, scene: Scene, paths: list[np.ndarray], meta: list[dict], **extra: np.ndarray) -> str:
     """Write one environment's shard atomically; returns its sha256."""
-    import io
-
-    arr, lengths = pad_paths([np.asarray(p, dtype=np.float64) for p in paths], scene.space.dim)
-    buf = io.BytesIO()
-    np.savez(buf, scene=np.array(json.dumps(scene.to_dict(), sort_keys=True)), paths=arr, lengths=lengths,
-             meta=np.array(json.dumps(meta, sort_keys=True)), **extra)
-    data = buf.getvalue()
+    data = shard_bytes(scene, paths, meta, **extra)
     atomic_write_bytes(path, data)
     return hashlib.sha256(data).hexdigest()
 
@@ -104,7 +131,7 @@ def read_shard(path: Path, index: int = -1) -> EnvRecord:
             scene = Scene.from_dict(json.loads(str(z["scene"])))
             extra = {k: z[k] for k in z.files if k not in ("scene", "paths", "lengths", "meta")}
             return EnvRecord(index, scene, z["paths"], z["lengths"], json.loads(str(z["meta"])), extra)
-    except (OSError, ValueError, KeyError) as e:
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as e:
         raise UserError(f"{path}: not a readable shard ({e})") from None
 
 
@@ -150,3 +177,28 @@ class Dataset:
 
     def __iter__(self) -> Iterator[EnvRecord]:
         return (self.env(i) for i in self.env_indices)
+
+    def iter_paths(self) -> Iterator[tuple[int, int, np.ndarray]]:
+        """(environment index, path index, path [T, d]) over the whole dataset."""
+        for rec in self:
+            for j in range(len(rec.lengths)):
+                yield rec.index, j, rec.path(j)
+
+    @property
+    def complete(self) -> bool:
+        """True when every environment of the config has its shard."""
+        return bool(self.manifest.get("complete", False))
+
+    @property
+    def num_paths(self) -> int:
+        return int(sum(s.get("paths", 0) for s in self.manifest.get("shards", {}).values()))
+
+    @property
+    def stats(self) -> dict:
+        """Timings (stats.json beside the manifest); {} when absent."""
+        p = self.root / STATS
+        return json.loads(p.read_text()) if p.is_file() else {}
+
+    def __repr__(self) -> str:
+        state = "complete" if self.complete else "incomplete"
+        return f"Dataset({str(self.root)!r}, {len(self)} environments, {self.num_paths} paths, {state})"
