@@ -576,9 +576,9 @@ def print_summary(manifest: dict, stats: dict, console) -> None:
     from rich.table import Table
 
     t = Table(title=f"dataset: {manifest['counts']['paths']} paths in {manifest['counts']['envs_done']}"
-                    f"/{manifest['counts']['envs']} environments")
-    for col in ("planner", "queries", "success", "paths", "mean plan time (s)", "mean cost", "mean length",
-                "mean states", "re-check failures"):
+                    f"/{manifest['counts']['envs']} environments (means per query or path)")
+    for col in ("planner", "queries", "success", "paths", "plan time (s)", "cost", "length", "states",
+                "re-check fails"):
         t.add_column(col, justify="left" if col == "planner" else "right")
     plan_t = math.fsum(s["plan_time_sum"] for s in stats["envs"].values())
     calls = sum(s["plan_calls"] for s in stats["envs"].values())
