@@ -36,6 +36,7 @@ import json
 import logging
 import math
 import os
+import pickle
 import shutil
 import signal
 import sys
@@ -178,6 +179,8 @@ def _worker_main(conn, parent_pid: int, rcfg: dict) -> None:
     if "jax" in sys.modules:  # pragma: no cover
         sys.modules["jax"].config.update("jax_platforms", "cpu")
     crash = os.environ.get("MJXPLAN_FAULT_CRASH_ENV")
+    from . import dataset, experts, queries, scenes, validity  # noqa: F401  (imports count as start-up)
+
     conn.send(("ready",))
     while True:
         try:
@@ -202,8 +205,8 @@ def _worker_main(conn, parent_pid: int, rcfg: dict) -> None:
 class WorkerPool:
     """Processes that plan environments; `run(envs)` yields events as they happen.
 
-    Events: ("progress", env, stored, failures), ("done", env, result),
-    ("lost", env, reason). A user error in any environment stops the pool
+    Events: ("ready", None) when a worker has started, ("progress", env,
+    stored, failures), ("done", env, result), ("lost", env, reason). A user error in any environment stops the pool
     and raises it. Leaving the generator (normally, by an exception or by
     Ctrl-C) stops every worker.
     """
@@ -226,12 +229,12 @@ class WorkerPool:
         from multiprocessing.connection import wait
 
         pending = deque(envs)
-        live: dict = {}  # conn -> [process, env or None]
-        crashes = 0
+        live: dict = {}  # conn -> [process, env or None, started]
+        crashes = failed_starts = 0
         try:
             for _ in range(min(self.workers, len(pending))):
                 conn, p = self._start()
-                live[conn] = [p, None]
+                live[conn] = [p, None, False]
             while live and (pending or any(v[1] is not None for v in live.values())):
                 sentinels = {v[0].sentinel: c for c, v in live.items()}
                 ready = wait(list(live) + list(sentinels), timeout=0.5)
@@ -239,7 +242,7 @@ class WorkerPool:
                     conn = sentinels.get(obj, obj)
                     if conn not in live:
                         continue
-                    proc, env = live[conn]
+                    proc, env, _ = live[conn]
                     dead = False
                     try:
                         while conn.poll():
@@ -248,7 +251,10 @@ class WorkerPool:
                             if kind == "progress":
                                 yield msg
                             elif kind in ("ready", "done", "error"):
-                                if kind == "done":
+                                if kind == "ready":
+                                    live[conn][2] = True
+                                    yield ("ready", None)
+                                elif kind == "done":
                                     yield msg
                                 elif kind == "error":
                                     yield ("lost", msg[1], msg[2].strip().splitlines()[-1])
@@ -259,32 +265,41 @@ class WorkerPool:
                                 env = nxt
                             elif kind == "user_error":
                                 raise UserError(f"environment {msg[1]}: {msg[2]}")
-                    except (EOFError, OSError, BrokenPipeError):
+                    except (EOFError, OSError, pickle.UnpicklingError, ValueError):  # gone, or died mid-message
                         dead = True
+                        proc.kill()
                     if dead or not proc.is_alive():
                         proc.join(1)
+                        started = live[conn][2]
                         del live[conn]
                         conn.close()
-                        if env is not None:
+                        if not started:  # died before "ready": it cannot import or start at all
+                            failed_starts += 1
+                            if failed_starts >= self.workers + 1 or (not live and failed_starts >= 2):
+                                raise UserError(
+                                    f"worker processes failed to start (exit code {proc.exitcode}; their error is "
+                                    f"printed above); a script that calls generate() must guard it with "
+                                    f"`if __name__ == '__main__':`")
+                        elif env is not None:
                             crashes += 1
                             yield ("lost", env, f"worker process exited with code {proc.exitcode}")
                             if crashes > self.max_crashes:
                                 raise RuntimeError(f"{crashes} worker crashes; giving up (see the log)")
                         if pending and len(live) < self.workers:
                             c, p = self._start()
-                            live[c] = [p, None]
+                            live[c] = [p, None, False]
         finally:
             self._stop(live)
 
     @staticmethod
     def _stop(live: dict) -> None:
-        for conn, (proc, _) in live.items():
+        for conn, (proc, *_) in live.items():
             try:
                 conn.send(None)
             except (OSError, BrokenPipeError):
                 pass
         deadline = time.monotonic() + 2.0
-        for conn, (proc, env) in live.items():
+        for conn, (proc, env, _) in live.items():
             if env is not None:  # busy: do not wait for it
                 proc.kill()
             proc.join(max(0.0, deadline - time.monotonic()))
@@ -612,13 +627,16 @@ def run_generation(cfg, out: Path, overwrite: bool = False, progress: bool = Tru
     t0 = time.perf_counter()
     paths_before = sum(output.manifest["shards"][str(e)]["paths"] for e in done)
     paths_now = 0
+    startup = None  # seconds until the first worker was ready (process start, imports)
     if todo:
         bar = _Progress(progress, rcfg["envs"], rcfg["envs"] * rcfg["paths_per_env"], len(done), paths_before)
         pool = WorkerPool(rcfg, min(rcfg["workers"], len(todo)))
         with bar:
             for event in pool.run(todo):
                 kind, env = event[0], event[1]
-                if kind == "progress":
+                if kind == "ready":
+                    startup = time.perf_counter() - t0 if startup is None else startup
+                elif kind == "progress":
                     bar.update(env, event[2], event[3])
                 elif kind == "done":
                     result = event[2]
@@ -631,7 +649,7 @@ def run_generation(cfg, out: Path, overwrite: bool = False, progress: bool = Tru
                     bar.update(env, 0, 0, lost=True)
         seconds = time.perf_counter() - t0
         output.stats["runs"].append({"started": time.strftime("%Y-%m-%dT%H:%M:%S"), "seconds": seconds,
-                                     "workers": rcfg["workers"], "envs": rcfg["envs"] - len(done) - len(lost),
+                                     "startup_seconds": startup, "workers": min(rcfg["workers"], len(todo)), "envs": rcfg["envs"] - len(done) - len(lost),
                                      "paths": paths_now, "paths_per_s": paths_now / seconds if seconds else None})
         output.write_stats()
     output.finish()
