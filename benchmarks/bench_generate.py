@@ -104,11 +104,12 @@ def main(argv=None) -> int:
                    "seed_scale": {"naive": seed_scale(naive["paths_per_s"]),
                                   "mjxplan": seed_scale(ours["steady_paths_per_s"])}}
             if star:
-                ideal = workers / limit
+                ideal = min(workers, args.envs) / limit
                 row["ideal_paths_per_s"] = ideal
                 row["achieved_fraction"] = ours["steady_paths_per_s"] / ideal
             results["planners"][planner] = row
-            print(f"{planner}: mjxplan {ours['steady_paths_per_s']:.2f} paths/s, naive {naive['paths_per_s']:.2f} paths/s, "
+            print(f"{planner}: mjxplan {ours['steady_paths_per_s']:.2f} paths/s, "
+                  f"naive {naive['paths_per_s']:.2f} paths/s, "
                   f"ratio {row['ratio']:.2f}" + (f", {100 * row['achieved_fraction']:.0f}% of the ideal "
                                                  f"{row['ideal_paths_per_s']:.2f}" if star else ""), file=sys.stderr)
     print(json.dumps(results, indent=2))

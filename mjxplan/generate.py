@@ -269,7 +269,8 @@ def as_config(config: Any) -> GenerateConfig:
         return load_config(config)
     if isinstance(config, dict):
         return cfglib.from_dict(GenerateConfig, legacy_config(config))
-    raise UserError(f"generate: config must be a GenerateConfig, a dict or a JSON file path, got {type(config).__name__}")
+    raise UserError(f"generate: config must be a GenerateConfig, a dict or a JSON file path, "
+                    f"got {type(config).__name__}")
 
 
 def load_config(path=None, overrides=()) -> GenerateConfig:

@@ -628,6 +628,8 @@ def run_generation(cfg, out: Path, overwrite: bool = False, progress: bool = Tru
     paths_before = sum(output.manifest["shards"][str(e)]["paths"] for e in done)
     paths_now = 0
     startup = None  # seconds until the first worker was ready (process start, imports)
+    if not todo and progress:
+        err.print(f"{out}: all {rcfg['envs']} environments already generated")
     if todo:
         bar = _Progress(progress, rcfg["envs"], rcfg["envs"] * rcfg["paths_per_env"], len(done), paths_before)
         pool = WorkerPool(rcfg, min(rcfg["workers"], len(todo)))
@@ -649,8 +651,9 @@ def run_generation(cfg, out: Path, overwrite: bool = False, progress: bool = Tru
                     bar.update(env, 0, 0, lost=True)
         seconds = time.perf_counter() - t0
         output.stats["runs"].append({"started": time.strftime("%Y-%m-%dT%H:%M:%S"), "seconds": seconds,
-                                     "startup_seconds": startup, "workers": min(rcfg["workers"], len(todo)), "envs": rcfg["envs"] - len(done) - len(lost),
-                                     "paths": paths_now, "paths_per_s": paths_now / seconds if seconds else None})
+                                     "startup_seconds": startup, "workers": min(rcfg["workers"], len(todo)),
+                                     "envs": len(todo) - len(lost), "paths": paths_now,
+                                     "paths_per_s": paths_now / seconds if seconds else None})
         output.write_stats()
     output.finish()
     m = output.manifest
@@ -660,13 +663,14 @@ def run_generation(cfg, out: Path, overwrite: bool = False, progress: bool = Tru
         print_summary(m, output.stats, Console())
     c = m["counts"]
     if c["recheck_failures"]:
-        err.print(f"[bold yellow]warning:[/] {c['recheck_failures']} planner outputs failed the dense re-check at "
-                  f"resolution {rcfg['recheck_resolution']:g} and were replaced by new queries "
-                  f"(expert.resolution={rcfg['expert']['resolution']:g} may be too coarse)")
-        log.warning("%d planner outputs failed the dense re-check", c["recheck_failures"])
+        err.print(f"[bold yellow]warning:[/] {c['recheck_failures']} of {c['solved']} planner outputs "
+                  f"({100 * c['recheck_failures'] / max(1, c['solved']):.1f}%) failed the dense re-check at resolution "
+                  f"{rcfg['recheck_resolution']:g} and were replaced by new queries (the planner checks motions at "
+                  f"expert.resolution={rcfg['expert']['resolution']:g}; lower it to make this rarer)")
     if c["missing"]:
         err.print(f"[bold yellow]warning:[/] {c['missing']} paths missing: the planner failed on "
-                  f"{rcfg['retries'] + 1} queries in a row (raise expert.time_limit or retries)")
+                  f"{rcfg['retries'] + 1} queries in a row or its paths failed the re-check "
+                  f"(raise expert.time_limit or retries)")
     if lost:
         err.print(f"[bold red]error:[/] {len(lost)} environment(s) lost to worker failures "
                   f"({', '.join(f'{e}: {r}' for e, r in sorted(lost.items()))}); rerun the same command to "

@@ -103,7 +103,8 @@ def verify(root, resolution: float | None = None, backend: str = "auto", console
     if not m.get("complete"):
         problems.append(f"incomplete: {len(shards)} of {envs_expected} environments (rerun the generation)")
     elif envs_expected is not None and sorted(int(k) for k in shards) != list(range(envs_expected)):
-        problems.append(f"manifest lists environments {sorted(int(k) for k in shards)}, expected 0..{envs_expected - 1}")
+        problems.append(f"manifest lists environments {sorted(int(k) for k in shards)}, "
+                        f"expected 0..{envs_expected - 1}")
     listed = {shard_name(int(k)) for k in shards}
     stray = sorted(p.name for p in (ds.root / SHARDS).glob("env_*.npz") if p.name not in listed)
     if stray:
@@ -148,4 +149,5 @@ def print_report(report: VerifyReport, console) -> None:
 def report_json(report: VerifyReport) -> str:
     return json.dumps({"root": str(report.root), "ok": report.ok, "paths": report.paths,
                        "invalid_paths": report.invalid_paths, "problems": report.problems,
-                       "envs": {e.env: {"invalid": e.invalid, "problems": e.problems} for e in report.envs if not e.ok}})
+                       "envs": {e.env: {"invalid": e.invalid, "problems": e.problems}
+                                for e in report.envs if not e.ok}})

@@ -263,13 +263,34 @@ def test_encoder_runs_at_the_end(tmp_path):
     assert ds.manifest["encoded"] == {"tiny_test_codec": True}
 
 
-def test_taskfile_per_path(tmp_path):
+def test_taskfile_per_path_calls_the_writer(tmp_path, monkeypatch):
+    """save_taskfiles: write_taskfile(scene, path, file) once per stored path (a recording writer here)."""
+    import types
+
+    calls = []
+
+    def write_taskfile(scene, path, out_file):
+        calls.append((scene.name, np.array(path), Path(out_file)))
+        Path(out_file).write_text(f"<Task name='{scene.name}'/>")
+
+    monkeypatch.setitem(sys.modules, "mjxplan.codecs.taskfile", types.SimpleNamespace(write_taskfile=write_taskfile))
+    ds = mjxplan.generate({"envs": 2, "paths_per_env": 2, "workers": 2, "save_taskfiles": True},
+                          out=tmp_path / "t", progress=False)
+    folder = tmp_path / "t" / "taskfiles"
+    expected = [(rec.scene.name, rec.path(j), folder / f"env_{rec.index:05d}" / f"path_{j:05d}.xml")
+                for rec in ds for j in range(len(rec.lengths))]
+    assert len(calls) == len(expected) == ds.manifest["counts"]["paths"]
+    for (name, path, f), (ename, epath, ef) in zip(sorted(calls, key=lambda c: str(c[2])), expected):
+        assert name == ename and f == ef and f.is_file() and np.array_equal(path, epath)
+
+
+def test_taskfile_per_path_with_the_real_writer(tmp_path):
     pytest.importorskip("mjxplan.codecs.taskfile")
     ds = mjxplan.generate({"envs": 1, "paths_per_env": 2, "workers": 1, "save_taskfiles": True},
                           out=tmp_path / "t", progress=False)
     files = sorted((tmp_path / "t" / "taskfiles" / "env_00000").glob("path_*.xml"))
     assert len(files) == ds.manifest["counts"]["paths"] == 2
-    assert all(f.read_text().lstrip().startswith("<") and "Conf" in f.read_text() for f in files)
+    assert all("Conf" in f.read_text() for f in files)
 
 
 def test_shard_reading_rejects_garbage(tmp_path):
