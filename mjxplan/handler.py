@@ -463,8 +463,10 @@ class Output:
         rec = read_shard(shard, env)
         folder = self.root / TASKFILES / f"env_{env:05d}"
         folder.mkdir(parents=True, exist_ok=True)
+        # one problem XML per environment, shared by the taskfiles of its paths
         for j in range(len(rec.lengths)):
-            write_taskfile(rec.scene, rec.path(j), folder / f"path_{j:05d}.xml")
+            where = {"problem": folder / "problem.xml"} if j == 0 else {"problem": False}
+            write_taskfile(rec.scene, rec.path(j), folder / f"path_{j:05d}.xml", problem_name="problem.xml", **where)
 
     def finish(self) -> None:
         envs = self.rcfg["envs"]

@@ -269,7 +269,7 @@ def test_taskfile_per_path_calls_the_writer(tmp_path, monkeypatch):
 
     calls = []
 
-    def write_taskfile(scene, path, out_file):
+    def write_taskfile(scene, path, out_file, **options):
         calls.append((scene.name, np.array(path), Path(out_file)))
         Path(out_file).write_text(f"<Task name='{scene.name}'/>")
 
@@ -290,7 +290,8 @@ def test_taskfile_per_path_with_the_real_writer(tmp_path):
                           out=tmp_path / "t", progress=False)
     files = sorted((tmp_path / "t" / "taskfiles" / "env_00000").glob("path_*.xml"))
     assert len(files) == ds.manifest["counts"]["paths"] == 2
-    assert all("Conf" in f.read_text() for f in files)
+    assert all("Conf" in f.read_text() and 'name="problem.xml"' in f.read_text() for f in files)
+    assert (tmp_path / "t" / "taskfiles" / "env_00000" / "problem.xml").is_file()
 
 
 def test_shard_reading_rejects_garbage(tmp_path):
