@@ -88,12 +88,28 @@ class Checker:
 
     # -- single state (hot path) ------------------------------------------
     def valid_one(self, q) -> bool:
-        q = np.asarray(q, dtype=float)
+        # Plain Python floats and per-element qpos writes: numpy calls on a
+        # 3-vector cost more than the collision check itself (~8 us -> ~3 us).
         self.checks += 1
-        if not self.space.in_bounds(q):
-            return False
+        fast = self.__dict__.get("_one")
+        if fast is None:
+            perm = [0, 1, 2, 6, 3, 4, 5] if self.space.kind == "SE3" else list(range(self.space.dim))
+            adr = [int(self._adr1[perm.index(j)]) for j in range(self.space.dim)]  # qpos slot of coordinate j
+            fast = self._one = (list(zip(self.space.low, self.space.high)), self.space.npos, adr,
+                                self._single_data.qpos)
+        bounds, npos, adr, qpos = fast
+        q = q.tolist() if isinstance(q, np.ndarray) else [float(v) for v in q]
+        if len(q) != len(adr):
+            raise ValueError(f"state has dimension {len(q)}, the {self.space.kind} space has {len(adr)}")
+        for v, (lo, hi) in zip(q, bounds):
+            if not lo <= v <= hi:  # False for NaN too
+                return False
+        for v in q[npos:]:
+            if not -1e300 < v < 1e300:
+                return False
+        for a, v in zip(adr, q):
+            qpos[a] = v
         m, d = self.single.model, self._single_data
-        d.qpos[self._adr1] = self.single.to_qpos(q)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_collision(m, d)
         return d.ncon == 0
