@@ -1,8 +1,7 @@
-"""Expert interface and the OMPL geometric expert."""
+"""Expert interface: configuration, result, factory, OMPL state conversions."""
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -10,19 +9,34 @@ import numpy as np
 from ..errors import UserError
 from ..spaces import Space
 from ..validity import Checker
+from .registry import planner_names, planner_spec, resolve_planner
 
-GEOMETRIC = ("RRT", "RRTConnect", "RRTstar", "PRM", "KPIECE1")
+OBJECTIVES = ("path_length",)
 
 
 @dataclass(frozen=True)
 class ExpertConfig:
-    planner: str = field(default="RRTConnect", metadata={"help": "OMPL planner name (or a Kautham alias)"})
-    params: dict = field(default_factory=dict, metadata={"help": "planner parameters by name, e.g. range, goal_bias"})
+    """How an expert plans one query.
+
+    Reproducibility: the same seed gives the same path for planners that stop
+    at their first solution (RRT, RRTConnect, KPIECE1, ...) and, with an
+    `iterations` budget, for optimizing ones (RRTstar, BITstar, ...). An
+    optimizing planner stopped by `time_limit` cannot be reproducible: how far
+    it gets in T seconds depends on the machine and its load. `iterations`
+    counts how often the planner asks whether to stop (once per iteration of
+    its main loop); with a budget the time limit still applies as a safety
+    cap, so make it generous. PRM/PRMstar are never reproducible (a helper
+    thread looks for solutions while the roadmap grows).
+    """
+
+    planner: str = field(default="RRTConnect", metadata={"help": "OMPL planner name (or a Kautham alias such as omplRRTStar)"})
+    params: dict = field(default_factory=dict, metadata={"help": "planner parameters by OMPL name, e.g. {\"range\": 0.5, \"goal_bias\": 0.1}"})
     time_limit: float = field(default=1.0, metadata={"help": "planning time limit per query (s)"})
-    iterations: int = field(default=0, metadata={"help": "iteration budget instead of a time limit (0: off); reproducible for optimizing planners"})
+    iterations: int = field(default=0, metadata={"help": "iteration budget (0: off); the reproducible alternative to a time limit for optimizing planners"})
     simplify: bool = field(default=True, metadata={"help": "simplify the solution path (shortcutting + smoothing)"})
     resolution: float = field(default=0.005, metadata={"help": "validity checking resolution, fraction of the space extent"})
-    objective: str = field(default="path_length", metadata={"help": "optimization objective"})
+    objective: str = field(default="path_length", metadata={"help": "optimization objective: path_length"})
+    incremental: bool = field(default=False, metadata={"help": "keep the planner's tree/roadmap between queries (Kautham's _Incremental); not reproducible"})
 
 
 @dataclass
@@ -30,18 +44,38 @@ class PlanResult:
     path: np.ndarray | None  # [T, d] float64, None when unsolved
     solved: bool
     cost: float
-    time: float
-    status: str
-    checks: int = 0
+    time: float  # planning + simplification (s)
+    status: str  # exact | timeout | approximate | invalid_start | invalid_goal | planner_error
+    checks: int = 0  # states checked
+    iterations: int = 0  # termination-condition evaluations (the iteration budget's unit)
+    plan_time: float = 0.0
+    simplify_time: float = 0.0
 
 
-def planner_names() -> tuple[str, ...]:
-    return GEOMETRIC
+def validate_config(config: ExpertConfig) -> list[tuple[str, object]]:
+    """Check a config; returns the planner's (setter, value) pairs. Raises UserError."""
+    spec = planner_spec(resolve_planner(config.planner))
+    if not isinstance(config.time_limit, (int, float)) or not config.time_limit > 0 or math.isinf(config.time_limit):
+        raise UserError(f"expert.time_limit must be a positive number of seconds, got {config.time_limit!r}")
+    if not isinstance(config.iterations, int) or config.iterations < 0:
+        raise UserError(f"expert.iterations must be a non-negative integer, got {config.iterations!r}")
+    if not isinstance(config.resolution, (int, float)) or not 0 < config.resolution <= 1:
+        raise UserError(f"expert.resolution must be in (0, 1] (a fraction of the space extent), got {config.resolution!r}")
+    if config.objective not in OBJECTIVES:
+        raise UserError(f"unknown objective {config.objective!r}; valid: {', '.join(OBJECTIVES)}")
+    if not isinstance(config.params, dict):
+        raise UserError(f"expert.params must be a mapping of parameter names to values, got {config.params!r}")
+    setters = []
+    for name, value in config.params.items():
+        p = spec.param(str(name))
+        setters.append((p.setter, p.coerce(value, spec.name)))
+    return setters
 
 
 def make_expert(checker: Checker, config: ExpertConfig):
-    if config.planner not in GEOMETRIC:
-        raise UserError(f"unknown planner {config.planner!r}; valid: {', '.join(planner_names())}")
+    """An expert for one environment; reuse it for every query there."""
+    from .ompl_expert import OmplExpert
+
     return OmplExpert(checker, config)
 
 
@@ -83,40 +117,5 @@ def array_to_state(space: Space, q, s) -> None:
             s[i] = float(q[i])
 
 
-class OmplExpert:
-    """An OMPL SimpleSetup kept between queries of one environment."""
-
-    def __init__(self, checker: Checker, config: ExpertConfig):
-        from ompl import geometric as og
-        from ompl import util as ou
-
-        ou.setLogLevel(ou.LogLevel.LOG_NONE)
-        self.checker, self.config, self.space = checker, config, checker.space
-        self.ospace = ompl_space(self.space)
-        self.ss = og.SimpleSetup(self.ospace)
-        self.ss.setStateValidityChecker(lambda s: checker.valid_one(state_to_array(self.space, s)))
-        si = self.ss.getSpaceInformation()
-        si.setStateValidityCheckingResolution(config.resolution)
-        self.planner = getattr(og, config.planner)(si)
-        self.ss.setPlanner(self.planner)
-
-    def solve(self, start, goal, seed: int) -> PlanResult:
-        from ompl import util as ou
-
-        ou.RNG.setSeed(int(seed) % (2**31 - 1) + 1)
-        st, gl = self.ospace.allocState(), self.ospace.allocState()
-        array_to_state(self.space, start, st)
-        array_to_state(self.space, goal, gl)
-        self.ss.clear()
-        self.ss.setStartAndGoalStates(st, gl)
-        c0 = self.checker.checks
-        t0 = time.perf_counter()
-        self.ss.solve(self.config.time_limit)
-        dt = time.perf_counter() - t0
-        if not self.ss.haveExactSolutionPath():
-            return PlanResult(None, False, math.inf, dt, "no_solution", self.checker.checks - c0)
-        if self.config.simplify:
-            self.ss.simplifySolution(0.2)
-        p = self.ss.getSolutionPath()
-        path = np.array([state_to_array(self.space, s) for s in p.getStates()])
-        return PlanResult(path, True, float(p.length()), time.perf_counter() - t0, "exact", self.checker.checks - c0)
+__all__ = ["ExpertConfig", "PlanResult", "make_expert", "planner_names", "validate_config", "ompl_space",
+           "state_to_array", "array_to_state"]
