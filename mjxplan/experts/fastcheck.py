@@ -113,6 +113,13 @@ class FastValidity:
             self.motion_valid = self._motion_se2
             self.state_valid = self._state_se2
 
+    def release(self) -> None:
+        """Drop the compiled models (see OmplExpert.close); later checks raise."""
+        self._batches.clear()
+        self._plans.clear()
+        self._m1 = self._d1 = self._q1 = None
+        self.checker = None
+
     # -- single states ------------------------------------------------------
     def in_bounds(self, q) -> bool:
         for v, lo, hi in zip(q, self._lo, self._hi):
@@ -258,17 +265,26 @@ class FastValidity:
         return self._passes(np.array((ax, ay, at)), np.array((dx, dy, dt)), n)
 
 
+_MV_CLASS = None
+
+
 def make_motion_validator(si, fast: FastValidity):
-    """An ob.MotionValidator whose checkMotion is `fast.motion_valid`."""
-    from ompl import base as ob
+    """An ob.MotionValidator whose checkMotion is `fast.motion_valid`.
 
-    check = fast.motion_valid
+    The class is made once: each Python subclass of a nanobind class costs a
+    type object that outlives its instances.
+    """
+    global _MV_CLASS
+    if _MV_CLASS is None:
+        from ompl import base as ob
 
-    class BatchMotionValidator(ob.MotionValidator):
-        def __init__(self):
-            super().__init__(si)
+        class BatchMotionValidator(ob.MotionValidator):
+            def __init__(self, si, check):
+                super().__init__(si)
+                self._check = check
 
-        def checkMotion(self, s1, s2):  # noqa: N802 (OMPL's name)
-            return check(s1, s2)
+            def checkMotion(self, s1, s2):  # noqa: N802 (OMPL's name)
+                return self._check(s1, s2)
 
-    return BatchMotionValidator()
+        _MV_CLASS = BatchMotionValidator
+    return _MV_CLASS(si, fast.motion_valid)

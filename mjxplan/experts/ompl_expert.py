@@ -61,6 +61,28 @@ class OmplExpert:
     def name(self) -> str:
         return self.spec.name
 
+    def close(self) -> None:
+        """Free the models and the planner's data now.
+
+        The wheel keeps a Python motion validator and its SpaceInformation alive
+        through each other (a reference cycle through C++ that Python's
+        collector cannot see), so what they reach is dropped by hand here;
+        `__del__` does it when the expert goes away.
+        """
+        fast = self.__dict__.get("fast")
+        if fast is not None:
+            fast.release()
+        self.planner = None
+        ss = self.__dict__.pop("ss", None)
+        if ss is not None and self.__dict__.get("_planned"):
+            ss.clear()  # frees the planner's tree/roadmap (only once set up: AORRTC crashes otherwise)
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown
+            pass
+
     def _new_planner(self):
         p = getattr(self._og, self.spec.name)(self.si)
         for setter, value in self._setters:
@@ -112,6 +134,7 @@ class OmplExpert:
         self.ss.getProblemDefinition().clearSolutionPaths()
 
         counter = [0]
+        self._planned = True
         t0 = time.perf_counter()
         status = self.ss.solve(self._termination(counter))
         t_plan = time.perf_counter() - t0
