@@ -5,3 +5,16 @@ validity checking (`mjxplan.validity`), experts, generation, codecs and
 MPNet. Import what you need; nothing heavy is imported here.
 """
 __version__ = "0.1.0"
+
+_LAZY = {"open_problem": ("mjxplan.problem", "open_problem")}
+
+
+def __getattr__(name):  # lazy: `import mjxplan` stays light; mjxplan.open_problem(...) imports on use
+    if name in _LAZY:
+        import importlib
+
+        mod, attr = _LAZY[name]
+        value = getattr(importlib.import_module(mod), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'mjxplan' has no attribute {name!r}")
