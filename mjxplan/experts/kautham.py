@@ -56,41 +56,63 @@ def _number(name: str, value) -> float:
         raise UserError(f"Kautham planner parameter {name!r}: {value!r} is not a number") from None
 
 
+def apply_kautham_parameter(config: ExpertConfig, raw: str, value, strict: bool = True) -> ExpertConfig | None:
+    """`config` with Kautham parameter `raw` set, or None when `raw` is not a Kautham name.
+
+    A planner parameter the planner lacks raises UserError when `strict`, and
+    is returned unchanged (logged by the caller) otherwise.
+    """
+    k = _key(raw)
+    if k in GENERAL:
+        v = _number(raw, value)
+        field = GENERAL[k]
+        if field == "time_limit":
+            if not v > 0:
+                raise UserError(f"Kautham planner parameter {raw!r} must be positive, got {value!r}")
+            return replace(config, time_limit=v)
+        return replace(config, **{field: v != 0})
+    if k in PLANNER:
+        spec = planner_spec(config.planner)
+        name = PLANNER[k]
+        if name not in spec.params:
+            if strict:
+                spec.param(name)  # raises, listing the valid names
+            return config
+        return replace(config, params={**config.params, name: spec.param(name).coerce(_number(raw, value), spec.name)})
+    if k == OBJECTIVE:
+        v = _number(raw, value)
+        if v != 1 and strict:
+            raise UserError(f"Kautham planner parameter {raw!r} = {value!r}: only 1 (path length) is supported")
+        return replace(config, objective="path_length") if v == 1 else config
+    if k in DISPLAY_ONLY:
+        return config
+    return None
+
+
+def kautham_defaults(planner: str, base: ExpertConfig | None = None) -> ExpertConfig:
+    """Kautham's settings for a freshly made planner (10 s, simplify, Range 0.05 where it has one)."""
+    name = resolve_planner(planner)
+    base = base or ExpertConfig()
+    params = {"range": KAUTHAM_DEFAULT_RANGE} if name in _RANGE_DEFAULT_PLANNERS else {}
+    return replace(base, planner=name, params=params, time_limit=KAUTHAM_DEFAULT_TIME, simplify=True)
+
+
 def kautham_parameters(planner_meta: dict, base: ExpertConfig | None = None) -> tuple[ExpertConfig, list[str]]:
     """(ExpertConfig, names of the parameters that were skipped)."""
     if not isinstance(planner_meta, dict) or not planner_meta.get("name"):
         raise UserError("Kautham problem: <Planner><Parameters> has no <Name>")
-    name = resolve_planner(str(planner_meta["name"]).strip())
-    spec = planner_spec(name)
-    base = base or ExpertConfig()
-    fields: dict = {"planner": name, "time_limit": KAUTHAM_DEFAULT_TIME, "simplify": True}
-    params: dict = {}
-    if name in _RANGE_DEFAULT_PLANNERS:
-        params["range"] = KAUTHAM_DEFAULT_RANGE
+    cfg = kautham_defaults(str(planner_meta["name"]).strip(), base)
     skipped: list[str] = []
     for raw, value in (planner_meta.get("parameters") or {}).items():
-        k = _key(raw)
-        if k in GENERAL:
-            v = _number(raw, value)
-            field = GENERAL[k]
-            if field == "time_limit":
-                if not v > 0:
-                    raise UserError(f"Kautham planner parameter {raw!r} must be positive, got {value!r}")
-                fields[field] = v
-            else:
-                fields[field] = v != 0
-        elif k in PLANNER and PLANNER[k] in spec.params:
-            params[PLANNER[k]] = spec.param(PLANNER[k]).coerce(_number(raw, value), name)
-        elif k == OBJECTIVE and _number(raw, value) == 1:
-            fields["objective"] = "path_length"
-        elif k in DISPLAY_ONLY:
-            continue
-        else:
+        new = apply_kautham_parameter(cfg, raw, value, strict=False)
+        if new is None or (new is cfg and _key(raw) not in DISPLAY_ONLY):
             skipped.append(str(raw))
+        else:
+            cfg = new
     if skipped:
         log.warning("Kautham planner %s: parameters without a counterpart in OMPL's %s skipped: %s",
-                    planner_meta["name"], name, ", ".join(skipped))
-    return replace(base, params={**base.params, **params}, **fields), skipped
+                    planner_meta["name"], cfg.planner, ", ".join(skipped))
+    return cfg, skipped
 
 
 def expert_config_from_kautham(planner_meta: dict, base: ExpertConfig | None = None) -> ExpertConfig:
