@@ -1,0 +1,70 @@
+"""`mjxplan solve PROBLEM.xml --out path.json [--taskfile task.xml]`: plan a Kautham problem's query."""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+ORDER = 30
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "solve", help="plan a Kautham problem's own query with its planner; write the path (JSON) and a taskfile",
+        description="Plan the query of a Kautham problem file (or a scene JSON with a query) with the file's "
+                    "planner and parameters, overridable. Exit 0 with a collision-free path, 1 when no "
+                    "solution is found within the time limit, 2 on bad input.")
+    p.add_argument("problem", help="Kautham problem XML (or scene JSON with a query)")
+    p.add_argument("--out", required=True, help="path JSON to write (planning space, DOF names, waypoints)")
+    p.add_argument("--planner", help="planner name overriding the file's (OMPL or Kautham name, e.g. RRTConnect)")
+    p.add_argument("--time", type=float, dest="time_limit", help="planning time limit (s) overriding the file's")
+    p.add_argument("--iterations", type=int, help="iteration budget (reproducible for optimizing planners)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="planner parameter (OMPL name such as range, or Kautham's such as 'Goal Bias'); repeatable")
+    p.add_argument("--seed", type=int, default=0, help="OMPL random seed (default 0)")
+    p.add_argument("--taskfile", help="also write a Kautham taskfile of the path here")
+    p.set_defaults(func=run)
+
+
+def _params(items) -> dict:
+    from ..errors import UserError
+
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise UserError(f"--param {item!r}: expected NAME=VALUE")
+        k, v = item.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def run(args) -> int:
+    from ..dataset import atomic_write_bytes
+    from ..errors import UserError
+    from ..problem import solve_problem
+
+    if args.time_limit is not None and not args.time_limit > 0:
+        raise UserError(f"--time must be positive, got {args.time_limit}")
+    problem = solve_problem(args.problem, planner=args.planner, time_limit=args.time_limit, seed=args.seed,
+                            params=_params(args.param), iterations=args.iterations)
+    r = problem.result
+    if not r.solved:
+        print(f"mjxplan solve: no solution within {problem.config.time_limit:g} s "
+              f"({problem.config.planner}, status {r.status})", file=sys.stderr)
+        return 1
+    path = r.path
+    if not problem.checker.paths_valid(path[None], [len(path)], problem.config.resolution)[0]:
+        print("mjxplan solve: the planner's path fails the dense collision re-check; nothing written",
+              file=sys.stderr)
+        return 1
+    out = Path(args.out)
+    if out.parent and not out.parent.exists():
+        out.parent.mkdir(parents=True, exist_ok=True)
+    record = problem.path_record()
+    record["seed"] = args.seed
+    if args.taskfile:
+        problem.write_taskfile(args.taskfile)
+    atomic_write_bytes(out, (json.dumps(record, indent=1) + "\n").encode())
+    print(f"{len(path)} waypoints, cost {r.cost:.4g}, planned in {r.plan_time:.3f} s with {problem.config.planner}"
+          f" -> {out}" + (f", {args.taskfile}" if args.taskfile else ""))
+    return 0
