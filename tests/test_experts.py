@@ -269,3 +269,33 @@ def test_close_frees_and_later_solves_fail_clearly(se2):
     assert e.solve(START, GOAL, 0).solved
     e.close()
     e.close()  # idempotent
+
+
+ARM = """<mujoco><worldbody>
+ <body name="l1"><joint name="j1" type="hinge" axis="0 0 1"/><geom type="capsule" fromto="0 0 0 1 0 0" size="0.05"/>
+  <body name="l2" pos="1 0 0"><joint name="j2" type="hinge" axis="0 0 1"/>
+   <geom type="capsule" fromto="0.1 0 0 1 0 0" size="0.05"/>
+   <body name="l3" pos="1 0 0"><joint name="j3" type="hinge" axis="0 0 1"/>
+    <geom type="capsule" fromto="0.1 0 0 0.9 0 0" size="0.05"/></body></body></body>
+</worldbody></mujoco>"""
+
+
+def test_batched_motion_check_with_self_collision():
+    """A fixed-base arm (R^n, MJCF, self-collision: at most 30 copies a model)."""
+    robot = Robot("arm", mjcf=ARM, joints=("j1", "j2", "j3"), self_collision=True)
+    post = Obstacle("post", (box((0.15, 0.15, 0.5)),), pos=(1.2, 1.2, 0.0))
+    scene = Scene("arm", robot, (post,), Space("Rn", (-np.pi,) * 3, (np.pi,) * 3, ("j1", "j2", "j3")),
+                  (-3, -3, -1), (3, 3, 1))
+    checker = Checker(scene, backend="cpu")
+    fast = FastValidity(checker, RES)
+    rng = np.random.default_rng(5)
+    a = scene.space.sample(rng, 1500)
+    a = a[checker.valid(a)][:300]
+    b = np.clip(a + rng.normal(scale=1.5, size=a.shape), -np.pi, np.pi)
+    truth = checker.motions_valid(a, b, RES)
+    got = np.array([fast.motion_valid_q(x.tolist(), y.tolist()) for x, y in zip(a, b)])
+    assert 0.1 < truth.mean() < 0.9
+    assert (got == truth).all()
+    assert max(fast.steps(x, y) for x, y in zip(a, b)) > 30  # long motions span several chunks
+    folded = np.array([0.0, 2.9, 2.9])  # the arm folded onto itself
+    assert not checker.valid_one(folded) and not fast.valid_q(folded.tolist())

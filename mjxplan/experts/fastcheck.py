@@ -30,10 +30,10 @@ import math
 import mujoco
 import numpy as np
 
-from ..compile import compile_scene
+from ..compile import MAX_SELF_COLLISION_COPIES, compile_scene
 from ..validity import Checker
 
-COPIES = (4, 8, 16, 32, 64)  # models compiled (lazily) per environment
+COPIES = (4, 8, 16, 32)  # models compiled (lazily) per environment; 64 gains <5% a state
 COARSE = 8  # states in the first, coarse pass of a long motion
 TWO_PI = 2.0 * math.pi
 PI = math.pi
@@ -109,6 +109,8 @@ class FastValidity:
         self._adr1 = [int(a) for a in single.qpos_adr[0][np.argsort(_qpos_perm(self.space))]]
         self._lo, self._hi = list(self.space.low), list(self.space.high)
         self._npos = self.space.npos
+        # self-collision gives each copy its own collision bit: at most MAX_SELF_COLLISION_COPIES
+        self._cap = min(COPIES[-1], MAX_SELF_COLLISION_COPIES) if checker.scene.robot.self_collision else COPIES[-1]
         if self.kind == "SE2":
             self.motion_valid = self._motion_se2
             self.state_valid = self._state_se2
@@ -172,7 +174,8 @@ class FastValidity:
         return max(1, math.ceil(d / self.step))
 
     def batch(self, m: int) -> _Batch:
-        k = next((c for c in COPIES if c >= m), COPIES[-1])
+        """The smallest model with at least m (<= self._cap) copies."""
+        k = min(next((c for c in COPIES if c >= m), COPIES[-1]), self._cap)
         b = self._batches.get(k)
         if b is None:
             b = self._batches[k] = _Batch(self.checker, k)
@@ -188,7 +191,7 @@ class FastValidity:
         got = self._plans.get(n)
         if got is None:
             k = np.arange(1, n + 1)
-            K = COPIES[-1]
+            K = self._cap
             if n > COARSE:
                 sub = np.unique(np.round(np.linspace(n, 1, COARSE)).astype(np.int64))[::-1]
                 order, first = np.concatenate([sub, np.setdiff1d(k, sub)]), len(sub)
