@@ -30,13 +30,61 @@ import math
 import mujoco
 import numpy as np
 
-from ..compile import MAX_SELF_COLLISION_COPIES, compile_scene
+from ..compile import MAX_SELF_COLLISION_COPIES, _planned_qpos_adr, build_spec
 from ..validity import Checker
 
 COPIES = (4, 8, 16, 32)  # models compiled (lazily) per environment; 64 gains <5% a state
 COARSE = 8  # states in the first, coarse pass of a long motion
 TWO_PI = 2.0 * math.pi
 PI = math.pi
+
+
+def _qmul(a, b):
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return [w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2]
+
+
+def compile_fast(scene, copies: int, margin: float):
+    """(model, qpos_adr[K, nrq], K): the scene compiled for checking speed.
+
+    For a mobile robot the obstacles become static world geoms instead of
+    mocap bodies (their poses composed in), and unused slots are dropped:
+    `mj_kinematics` then skips them and the broadphase sees fewer bodies,
+    ~30% off a single-state check. Collisions are the same: robot geoms are
+    on moving bodies. A fixed-base robot keeps the mocap layout (MuJoCo never
+    collides two bodies welded to the world, as its base and world geoms).
+    """
+    if scene.robot.self_collision:
+        copies = min(copies, MAX_SELF_COLLISION_COPIES)
+    spec = build_spec(scene, copies, margin)
+    if scene.robot.mobile != "fixed":
+        active = {f"obs_{o.name}" for o in scene.active_obstacles}
+        for body in [b for b in spec.bodies if b.name.startswith("obs_")]:
+            keep = []
+            if body.name in active:
+                bq = np.asarray(body.quat, dtype=float)
+                bq = bq / np.linalg.norm(bq)
+                bp = np.asarray(body.pos, dtype=float)
+                for g in body.geoms:
+                    gp = np.asarray(g.pos, dtype=float)
+                    pos = bp + np.asarray(_qmul(_qmul(bq, [0.0, *gp]), [bq[0], -bq[1], -bq[2], -bq[3]])[1:])
+                    keep.append(dict(name=g.name, type=g.type, size=list(g.size), pos=pos.tolist(),
+                                     quat=_qmul(bq, list(g.quat)), contype=g.contype, conaffinity=g.conaffinity,
+                                     margin=g.margin, gap=g.gap, meshname=g.meshname))
+            spec.delete(body)
+            for kw in keep:
+                mesh = kw.pop("meshname")
+                geom = spec.worldbody.add_geom(**kw)
+                if kw["type"] == mujoco.mjtGeom.mjGEOM_MESH:
+                    geom.meshname = mesh
+    try:
+        model = spec.compile()
+    except ValueError as e:
+        raise ValueError(f"scene {scene.name!r} does not compile: {e}") from None
+    adr = np.stack([_planned_qpos_adr(model, scene, k) for k in range(copies)])
+    return model, adr, copies
 
 
 def _qpos_perm(space) -> np.ndarray:
@@ -50,10 +98,10 @@ class _Batch:
     """One compiled model with K robot copies, and a [K, d] view of its planned qpos."""
 
     def __init__(self, checker: Checker, copies: int):
-        c = compile_scene(checker.scene, copies=copies, margin=checker.margin)
-        self.model, self.data, self.copies = c.model, mujoco.MjData(c.model), c.copies
+        model, adr, copies = compile_fast(checker.scene, copies, checker.margin)
+        self.model, self.data, self.copies = model, mujoco.MjData(model), copies
         d = checker.space.dim
-        adr = c.qpos_adr[:, np.argsort(_qpos_perm(checker.space))]  # [K, d] in planning order
+        adr = adr[:, np.argsort(_qpos_perm(checker.space))]  # [K, d] in planning order
         flat = adr.reshape(-1)
         qpos = self.data.qpos
         if np.array_equal(flat, np.arange(flat[0], flat[0] + flat.size)):
@@ -103,10 +151,10 @@ class FastValidity:
         self.checks = 0
         self._batches: dict[int, _Batch] = {}
         self._plans: dict[int, list] = {}
-        single = checker.single
-        self._m1, self._d1 = single.model, mujoco.MjData(single.model)
+        m1, adr1, _ = compile_fast(checker.scene, 1, checker.margin)
+        self._m1, self._d1 = m1, mujoco.MjData(m1)
         self._q1 = self._d1.qpos
-        self._adr1 = [int(a) for a in single.qpos_adr[0][np.argsort(_qpos_perm(self.space))]]
+        self._adr1 = [int(a) for a in adr1[0][np.argsort(_qpos_perm(self.space))]]
         self._lo, self._hi = list(self.space.low), list(self.space.high)
         self._npos = self.space.npos
         # self-collision gives each copy its own collision bit: at most MAX_SELF_COLLISION_COPIES
