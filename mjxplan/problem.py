@@ -137,7 +137,12 @@ class Problem:
         self.attached: dict[str, Attached] = {}
         self.attachments: list[dict] = []  # history: attach/detach events (for taskfiles)
         meta = scene.meta.get("planner")
-        self.config = self._config_from_meta(meta) if meta else ExpertConfig()
+        self._planner_error = None  # the file's planner, when this OMPL wheel cannot run it
+        try:
+            self.config = self._config_from_meta(meta) if meta else ExpertConfig()
+        except UserError as e:  # e.g. a control planner (omplcRRTcar): the problem still opens
+            self.config, self._planner_error = ExpertConfig(), f"{source or scene.name}: {e}"
+            log.info("%s; set_planner_by_name picks another", self._planner_error)
         if scene.query is not None:
             self._query = (np.asarray(scene.query.start, float), np.asarray(scene.query.goal, float))
             self._config_q = self._query[0].copy()
@@ -283,6 +288,7 @@ class Problem:
         """Kautham's SetPlannerByName: an OMPL name (RRTConnect) or Kautham's (omplRRTConnect)."""
         self._alive()
         canonical = resolve_planner(str(name))
+        self._planner_error = None
         if self.kautham:  # a new Kautham planner starts from Kautham's defaults
             self.config = kautham_defaults(canonical, self.config)
         else:
@@ -330,6 +336,8 @@ class Problem:
         self._alive()
         if self._query is None:
             raise UserError("no query: call set_query(init, goal) first")
+        if self._planner_error:
+            raise UserError(self._planner_error)
         if self._expert is None:
             self._expert = make_expert(self.checker, self.config)
         s = self.seed + self._solves if seed is None else int(seed)
@@ -583,6 +591,7 @@ def solve_problem(path_or_scene, planner: str | None = None, time_limit: float |
         raise UserError(f"{p.source or p._scene.name}: the problem has no query (<Queries><Query>)")
     meta = p._scene.meta.get("planner") or {}
     if planner is not None:
+        p._planner_error = None
         if meta.get("name"):
             # the file's parameters carry over where the new planner has them
             p.config = kautham_parameters({"name": resolve_planner(planner),
