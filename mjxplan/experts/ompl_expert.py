@@ -107,8 +107,6 @@ class OmplExpert:
 
     def solve(self, start, goal, seed: int = 0) -> PlanResult:
         """Plan start -> goal (configuration coordinates); seed OMPL's RNG with `seed`."""
-        from ompl import util as ou
-
         start = np.asarray(start, dtype=float).reshape(-1)
         goal = np.asarray(goal, dtype=float).reshape(-1)
         d = self.space.dim
@@ -116,6 +114,13 @@ class OmplExpert:
             raise UserError(f"query start/goal need {d} values for the {self.space.kind} space, "
                             f"got {start.size} and {goal.size}")
         start, goal = self.space.normalize(start), self.space.normalize(goal)
+        result = self._solve(start, goal, seed)
+        self.checker.checks += result.checks  # the checker's statistics include the planner's checks
+        return result
+
+    def _solve(self, start, goal, seed) -> PlanResult:
+        from ompl import util as ou
+
         c0 = self.fast.checks
         if not self.fast.valid_q(start.tolist()):
             return PlanResult(None, False, math.inf, 0.0, "invalid_start", self.fast.checks - c0)
