@@ -299,3 +299,15 @@ def test_batched_motion_check_with_self_collision():
     assert max(fast.steps(x, y) for x, y in zip(a, b)) > 30  # long motions span several chunks
     folded = np.array([0.0, 2.9, 2.9])  # the arm folded onto itself
     assert not checker.valid_one(folded) and not fast.valid_q(folded.tolist())
+
+
+@pytest.mark.parametrize("name", ["PRM", "RRTConnect"])
+def test_incremental_keeps_the_planner(se2, name):
+    _, checker = se2
+    e = make_expert(checker, ExpertConfig(planner=name, incremental=True, time_limit=0.3))
+    a = e.solve(START, GOAL, seed=0)
+    planner = e.planner
+    b = e.solve(GOAL, START, seed=1)
+    assert e.planner is planner  # the same tree/roadmap object across queries
+    assert a.solved and b.solved and dense_ok(checker, a.path) and dense_ok(checker, b.path)
+    assert np.allclose(b.path[0], GOAL) and np.allclose(b.path[-1], START)
