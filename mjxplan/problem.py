@@ -549,9 +549,12 @@ def _body_pose(scene: Scene, label: str, q) -> tuple[np.ndarray, np.ndarray]:
     d = mujoco.MjData(c.model)
     d.qpos[c.qpos_adr[0]] = c.to_qpos(np.asarray(q, dtype=float))
     mujoco.mj_kinematics(c.model, d)
-    name = "r0_base" if label == "base" else f"r0_{label}"
+    m = c.model
     try:
-        bid = c.model.body(name).id
+        if label == "base":  # the body holding the robot's own geoms (its name differs across versions)
+            bid = int(m.geom_bodyid[m.geom("r0_g0").id])
+        else:
+            bid = m.body(f"r0_{label}").id
     except KeyError:
         raise UserError(f"robot {scene.robot.name!r}: no body for link {label!r}") from None
     return d.xpos[bid].copy(), d.xquat[bid].copy()
