@@ -26,11 +26,12 @@ state, which is checked anyway.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import mujoco
 import numpy as np
 
-from ..compile import MAX_SELF_COLLISION_COPIES, _planned_qpos_adr, build_spec
+from ..compile import MAX_SELF_COLLISION_COPIES, _add_geom, _planned_qpos_adr, build_spec
 from ..validity import Checker
 
 COPIES = (4, 8, 16, 32)  # models compiled (lazily) per environment; 64 gains <5% a state
@@ -58,27 +59,18 @@ def compile_fast(scene, copies: int, margin: float):
     """
     if scene.robot.self_collision:
         copies = min(copies, MAX_SELF_COLLISION_COPIES)
-    spec = build_spec(scene, copies, margin)
-    if scene.robot.mobile != "fixed":
-        active = {f"obs_{o.name}" for o in scene.active_obstacles}
-        for body in [b for b in spec.bodies if b.name.startswith("obs_")]:
-            keep = []
-            if body.name in active:
-                bq = np.asarray(body.quat, dtype=float)
-                bq = bq / np.linalg.norm(bq)
-                bp = np.asarray(body.pos, dtype=float)
-                for g in body.geoms:
-                    gp = np.asarray(g.pos, dtype=float)
-                    pos = bp + np.asarray(_qmul(_qmul(bq, [0.0, *gp]), [bq[0], -bq[1], -bq[2], -bq[3]])[1:])
-                    keep.append(dict(name=g.name, type=g.type, size=list(g.size), pos=pos.tolist(),
-                                     quat=_qmul(bq, list(g.quat)), contype=g.contype, conaffinity=g.conaffinity,
-                                     margin=g.margin, gap=g.gap, meshname=g.meshname))
-            spec.delete(body)
-            for kw in keep:
-                mesh = kw.pop("meshname")
-                geom = spec.worldbody.add_geom(**kw)
-                if kw["type"] == mujoco.mjtGeom.mjGEOM_MESH:
-                    geom.meshname = mesh
+    if scene.robot.mobile == "fixed":
+        spec = build_spec(scene, copies, margin)
+    else:
+        spec = build_spec(replace(scene, obstacles=()), copies, margin)
+        for o in scene.active_obstacles:
+            q = np.asarray(o.quat, dtype=float)
+            q = q / np.linalg.norm(q)
+            conj = [q[0], -q[1], -q[2], -q[3]]
+            for j, g in enumerate(o.geoms):
+                pos = np.asarray(o.pos) + np.asarray(_qmul(_qmul(q, [0.0, *g.pos]), conj)[1:])
+                posed = replace(g, pos=tuple(pos), quat=tuple(_qmul(q, list(g.quat))))
+                _add_geom(spec, spec.worldbody, posed, 0, 1, 0.0, name=f"obs_{o.name}_g{j}")
     try:
         model = spec.compile()
     except ValueError as e:
