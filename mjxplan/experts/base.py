@@ -36,6 +36,7 @@ class ExpertConfig:
     simplify: bool = field(default=True, metadata={"help": "simplify the solution path (shortcutting + smoothing)"})
     resolution: float = field(default=0.005, metadata={"help": "validity checking resolution, fraction of the space extent"})
     objective: str = field(default="path_length", metadata={"help": "optimization objective: path_length"})
+    clearance: float = field(default=-1.0, metadata={"help": "extra distance kept from obstacles while planning (workspace units); -1: automatic, half the largest move of a robot point between checked states, so stored paths stay free between them; 0: off"})
     incremental: bool = field(default=False, metadata={"help": "keep the planner's tree/roadmap between queries (Kautham's _Incremental); not reproducible"})
 
 
@@ -74,8 +75,13 @@ def validate_config(config: ExpertConfig) -> list[tuple[str, object]]:
 
 def make_expert(checker: Checker, config: ExpertConfig):
     """An expert for one environment; reuse it for every query there."""
+    from .clearance import ClearanceExpert, auto_clearance
     from .ompl_expert import OmplExpert
 
+    validate_config(config)
+    clearance = auto_clearance(checker, config.resolution) if config.clearance < 0 else config.clearance
+    if clearance > 0:
+        return ClearanceExpert(checker, config, clearance, OmplExpert)
     return OmplExpert(checker, config)
 
 

@@ -1,0 +1,91 @@
+"""Planning with a clearance, so that paths are free between their checked states.
+
+An expert checks a motion at discrete states `resolution * max_extent`
+apart in the space's distance. A robot point moves at most `delta` between
+two such states (below); a robot inflated by `delta / 2` at every checked
+state therefore sweeps a free volume between them, and the stored path stays
+valid when re-checked at any finer resolution. Queries whose start or goal
+lie within the clearance of an obstacle (Kautham demo queries sometimes do)
+are planned without it.
+
+Largest point motion per step of length s (distance of the space):
+  R^n base            s
+  SE2 (|dxy| + 0.5|dyaw|), SE3 (|dxyz| + acos|<q1,q2>| = half the angle)
+                      s * max(1, 2 r)        r: robot radius about its origin
+  joint space         s * sqrt(n) * r        r: reach from the base
+"""
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from ..validity import Checker
+from .base import PlanResult
+
+
+def robot_radius(checker: Checker) -> float:
+    """Largest distance of a robot geom point from the robot's planning origin at qpos0."""
+    c = checker.single
+    m, d = c.model, mujoco.MjData(c.model)
+    mujoco.mj_kinematics(m, d)
+    geoms = np.flatnonzero(c.geom_copy == 0)
+    if not len(geoms):
+        return 0.0
+    if checker.scene.robot.mobile == "fixed":
+        origin = d.xpos[m.body(f"r0__base").id] if _has_body(m, "r0__base") else d.xpos[m.geom_bodyid[geoms[0]]]
+    else:
+        origin = d.xpos[m.body("r0__carrier").id] if _has_body(m, "r0__carrier") else d.xpos[m.geom_bodyid[geoms[0]]]
+    return float(np.max(np.linalg.norm(d.geom_xpos[geoms] - origin, axis=1) + m.geom_rbound[geoms]))
+
+
+def _has_body(m, name: str) -> bool:
+    try:
+        m.body(name)
+        return True
+    except KeyError:
+        return False
+
+
+def auto_clearance(checker: Checker, resolution: float) -> float:
+    space, robot = checker.space, checker.scene.robot
+    step = resolution * space.max_extent
+    r = robot_radius(checker)
+    if robot.mobile in ("R2", "R3"):
+        delta = step
+    elif robot.mobile in ("SE2", "SE3"):
+        delta = step * max(1.0, 2.0 * r)
+    else:
+        delta = step * math.sqrt(space.dim) * r
+    return 0.5 * delta
+
+
+class ClearanceExpert:
+    """An expert planning on an inflated robot, with a plain fallback for tight queries."""
+
+    def __init__(self, checker: Checker, config, clearance: float, make):
+        self.checker, self.config, self.clearance = checker, config, clearance
+        inflated = Checker(checker.scene, margin=checker.margin + clearance, backend="cpu")
+        self._make = make
+        self.primary = make(inflated, config)
+        self._fallback = None
+
+    def __getattr__(self, attr):  # planner, spec, space, ...: those of the planning expert
+        if attr == "primary":
+            raise AttributeError(attr)
+        return getattr(self.primary, attr)
+
+    def solve(self, start, goal, seed: int = 0) -> PlanResult:
+        r = self.primary.solve(start, goal, seed)
+        self.checker.checks += r.checks
+        if r.status in ("invalid_start", "invalid_goal"):
+            if self._fallback is None:
+                self._fallback = self._make(self.checker, self.config)
+            r = self._fallback.solve(start, goal, seed)
+        return r
+
+    def close(self) -> None:
+        for e in (self.primary, self._fallback):
+            if e is not None:
+                e.close()
