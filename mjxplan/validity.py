@@ -157,24 +157,49 @@ class Checker:
 
 
 class _EnvFields(NamedTuple):
-    """Per-environment model fields, traced so that one jit serves a family."""
+    """Per-environment model fields, traced so that one jit serves a family.
 
-    geom_size: np.ndarray
-    geom_rbound: np.ndarray
-    geom_aabb: np.ndarray
+    Obstacles are static during planning, so their world poses and world
+    AABBs are computed once per environment on the host (`mj_kinematics`);
+    only the robot's geoms are posed per state.
+    """
+
+    geom_size: np.ndarray  # [G, 3]
+    geom_aabb: np.ndarray  # [G, 6] local AABB (centre, half extents) in the geom frame
+    geom_xpos: np.ndarray  # [G, 3] world position of every geom (robot rows: at qpos0, unused)
+    geom_xmat: np.ndarray  # [G, 3, 3]
+    aabb_lo: np.ndarray  # [G, 3] world AABB of every geom (robot rows unused)
+    aabb_hi: np.ndarray  # [G, 3]
+    robot_geom_pos: np.ndarray  # [Gr, 3] robot geoms in their bodies' frames
+    robot_geom_quat: np.ndarray  # [Gr, 4]
+    geom_rbound: np.ndarray  # the rest serve the reference path (`broadphase=False`)
     mocap_pos: np.ndarray
     mocap_quat: np.ndarray
 
 
-def _env_fields(model: mujoco.MjModel) -> _EnvFields:
+def _world_aabb(aabb: np.ndarray, xpos: np.ndarray, xmat: np.ndarray):
+    """World AABB (lo, hi) of boxes `aabb` [..., 6] (local centre, half) posed at xpos/xmat."""
+    xp = np if isinstance(xpos, np.ndarray) else __import__("jax.numpy", fromlist=["x"])
+    c = xpos + xp.einsum("...ij,...j->...i", xmat, aabb[..., :3])
+    h = xp.einsum("...ij,...j->...i", xp.abs(xmat), aabb[..., 3:])
+    return c - h, c + h
+
+
+def _env_fields(model: mujoco.MjModel, robot_geoms: np.ndarray) -> _EnvFields:
     mocap = np.argsort(model.body_mocapid[model.body_mocapid >= 0])
     bodies = np.flatnonzero(model.body_mocapid >= 0)[mocap]
-    return _EnvFields(model.geom_size.copy(), model.geom_rbound.copy(), model.geom_aabb.copy(),
-                      model.body_pos[bodies].copy(), model.body_quat[bodies].copy())
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    xmat = data.geom_xmat.reshape(-1, 3, 3).copy()
+    lo, hi = _world_aabb(model.geom_aabb, data.geom_xpos, xmat)
+    return _EnvFields(model.geom_size.copy(), model.geom_aabb.copy(), data.geom_xpos.copy(), xmat, lo, hi,
+                      model.geom_pos[robot_geoms].copy(), model.geom_quat[robot_geoms].copy(),
+                      model.geom_rbound.copy(), model.body_pos[bodies].copy(), model.body_quat[bodies].copy())
 
 
-_MJX_CACHE: dict = {}  # structure key -> (mjx model, jitted fn); shared by every checker
+_MJX_CACHE: dict = {}  # (structure, margin, options) -> (mjx model, jitted fn); shared by every checker
 TRACES = {"count": 0}  # how often the MJX validity function was traced (tests use it)
+PAIR_CHUNK = 0.125  # narrowphase pairs per loop step, as a fraction of the batch (see _mjx_function)
 
 
 def _quiet_mjx():
@@ -190,10 +215,62 @@ def _quiet_mjx():
     return mjx
 
 
-def _mjx_function(compiled: Compiled, margin: float):
-    key = (compiled.structure, margin)
+def _robot_geoms(compiled: Compiled) -> np.ndarray:
+    """Full-model ids of the robot's geoms, in model order."""
+    return np.flatnonzero(compiled.geom_copy == 0)
+
+
+def _robot_only(compiled: Compiled) -> Compiled:
+    """The robot alone (same joints, same geom order) for per-state kinematics."""
+    from dataclasses import replace
+
+    robot = compile_scene(replace(compiled.scene, obstacles=()), copies=1, margin=0.0)
+    full, alone = compiled.model, robot.model
+    ids = _robot_geoms(compiled)
+    if alone.ngeom != len(ids) or not np.array_equal(alone.geom_type, full.geom_type[ids]):
+        raise AssertionError("robot-only model does not match the robot geoms of the full model")
+    if not np.array_equal(robot.qpos_adr, compiled.qpos_adr) or alone.nq != full.nq:
+        raise AssertionError("robot-only model has another qpos layout")
+    return robot
+
+
+def _mjx_function(compiled: Compiled, margin: float, broadphase: bool = True, pair_chunk: float = PAIR_CHUNK):
+    """The jitted `fn(fields, env[B], q[B, d]) -> bool[B]` of a family, cached by structure.
+
+    `broadphase=False` is the reference: MJX's own `kinematics` + `collision`
+    on every state, every robot-obstacle pair (full contact manifolds).
+
+    `broadphase=True` (default) gives the same answer for far less work:
+      1. robot geoms are posed per state by kinematics of the robot alone;
+         obstacle poses and world AABBs are per-environment constants;
+      2. a pair (as MJX's collision driver groups them, one group per
+         collision function and mesh) is a candidate when the world AABBs,
+         grown by the margin, overlap; others are farther apart than the
+         margin on some axis, hence farther apart in space;
+      3. candidates of the whole batch are compacted (cumsum + scatter) and
+         run, `pair_chunk * B` at a time in a while loop until none is left,
+         through the very narrowphase function MJX's driver would call, on
+         a model/data pair whose geom arrays hold just those pairs.
+    No pair is ever dropped, so there is no overflow case and no host recheck;
+    the function is jittable with static shapes and usable inside other jits.
+    """
+    key = (compiled.structure, margin, broadphase, pair_chunk)
     if key in _MJX_CACHE:
         return _MJX_CACHE[key]
+    fn = (_broadphase_fn if broadphase else _full_fn)(compiled, margin, pair_chunk)
+    _MJX_CACHE[key] = fn
+    return fn
+
+
+def _inside(space, q):
+    import jax.numpy as jnp
+
+    pos = q[..., : space.npos]
+    low, high = jnp.asarray(space.low), jnp.asarray(space.high)
+    return jnp.all((pos >= low) & (pos <= high), axis=-1) & jnp.all(jnp.isfinite(q), axis=-1)
+
+
+def _full_fn(compiled: Compiled, margin: float, pair_chunk: float):
     import jax
     import jax.numpy as jnp
 
@@ -203,28 +280,126 @@ def _mjx_function(compiled: Compiled, margin: float):
     adr = jnp.asarray(compiled.qpos_adr[0])
     qpos0 = jnp.asarray(compiled.model.qpos0)
     space = compiled.space
-    low, high = jnp.asarray(space.low), jnp.asarray(space.high)
 
     def one(fields: _EnvFields, q):
-        TRACES["count"] += 1
         m = mx.replace(geom_size=fields.geom_size, geom_rbound=fields.geom_rbound)
         qpos = qpos0.at[adr].set(compiled.to_qpos(q).astype(qpos0.dtype))
         d = d0.replace(qpos=qpos, mocap_pos=fields.mocap_pos, mocap_quat=fields.mocap_quat)
         d = mjx.kinematics(m, d)
         d = mjx.collision(m, d)
         dist = d._impl.contact.dist if hasattr(d, "_impl") else d.contact.dist
-        free = jnp.all(dist >= margin) if dist.size else jnp.bool_(True)
-        pos = q[: space.npos]
-        inside = jnp.all((pos >= low) & (pos <= high)) & jnp.all(jnp.isfinite(q))
-        return free & inside
+        return jnp.all(dist >= margin) if dist.size else jnp.bool_(True)
 
     def batch(fields, env, q):
+        TRACES["count"] += 1
         per = jax.tree.map(lambda a: a[env], fields)
-        return jax.vmap(one)(per, q)
+        return jax.vmap(one)(per, q) & _inside(space, q)
 
-    fn = jax.jit(batch)
-    _MJX_CACHE[key] = (mx, fn)
-    return _MJX_CACHE[key]
+    return mx, jax.jit(batch)
+
+
+def _broadphase_fn(compiled: Compiled, margin: float, pair_chunk: float):
+    import jax
+    import jax.numpy as jnp
+    from mujoco.mjx._src import collision_driver as cd
+    from mujoco.mjx._src.types import GeomType
+
+    mjx = _quiet_mjx()
+    mx = mjx.put_model(compiled.model)
+    d0 = mjx.make_data(mx)
+    robot = _robot_only(compiled)
+    rx = mjx.put_model(robot.model)
+    rd0 = mjx.make_data(rx)
+    radr = jnp.asarray(robot.qpos_adr[0])
+    rqpos0 = jnp.asarray(robot.model.qpos0)
+    space = compiled.space
+
+    rgeoms = _robot_geoms(compiled)
+    rslot = np.full(compiled.model.ngeom, -1)
+    rslot[rgeoms] = np.arange(len(rgeoms))
+    groups = []  # (function key, pairs [P, 2], always-candidate)
+    for fkey, pairs in cd._geom_groups(compiled.model).items():
+        pairs = np.array([(g1, g2) for g1, g2, _ in pairs], dtype=np.int32)
+        no_bp = bool(set(int(t) for t in fkey.types) & {int(GeomType.PLANE), int(GeomType.HFIELD)})
+        groups.append((fkey, pairs, no_bp))
+
+    def robot_pose(fields, env, q):
+        """World pose of every robot geom for each state: [B, Gr, 3], [B, Gr, 3, 3]."""
+
+        def one(gpos, gquat, q):
+            m = rx.replace(geom_pos=gpos, geom_quat=gquat)
+            qpos = rqpos0.at[radr].set(robot.to_qpos(q).astype(rqpos0.dtype))
+            d = mjx.kinematics(m, rd0.replace(qpos=qpos))
+            return d.geom_xpos, d.geom_xmat
+
+        return jax.vmap(one)(fields.robot_geom_pos[env], fields.robot_geom_quat[env], q)
+
+    def narrow(fkey, pairs_g, fields, env, st, pidx, rpos, rmat):
+        """Min distance per compacted pair (st[C], pidx[C]) through MJX's own function."""
+        func = cd._COLLISION_FUNC[fkey.types]
+        g1, g2 = jnp.asarray(pairs_g[:, 0])[pidx], jnp.asarray(pairs_g[:, 1])[pidx]
+        e = env[st]
+        poses = []
+        for g in (g1, g2):
+            isr = jnp.asarray(rslot >= 0)[g]
+            r = jnp.asarray(np.maximum(rslot, 0))[g]
+            pos = jnp.where(isr[:, None], rpos[st, r], fields.geom_xpos[e, g])
+            mat = jnp.where(isr[:, None, None], rmat[st, r], fields.geom_xmat[e, g])
+            poses.append((pos, mat, fields.geom_size[e, g]))
+        n = len(st)
+        m = mx.replace(geom_size=jnp.concatenate([poses[0][2], poses[1][2]]))
+        d = d0.replace(geom_xpos=jnp.concatenate([poses[0][0], poses[1][0]]),
+                       geom_xmat=jnp.concatenate([poses[0][1], poses[1][1]]))
+        geom = jnp.stack([jnp.arange(n), n + jnp.arange(n)], axis=1)
+        dist, _, _ = func(m, d, fkey, geom)
+        return dist.reshape(n, func.ncon).min(axis=1)
+
+    def batch(fields, env, q):
+        TRACES["count"] += 1
+        B = q.shape[0]
+        rpos, rmat = robot_pose(fields, env, q)
+        rlo, rhi = _world_aabb(fields.geom_aabb[env[:, None], rgeoms[None, :]], rpos, rmat)  # [B, Gr, 3]
+        hit = jnp.zeros(B, dtype=bool)
+        for fkey, pairs_g, no_bp in groups:
+            P = len(pairs_g)
+            if no_bp:
+                cand = jnp.ones((B, P), dtype=bool)
+            else:
+                bounds = []
+                for s in (0, 1):
+                    g = pairs_g[:, s]
+                    isr = rslot[g] >= 0
+                    r = np.maximum(rslot[g], 0)
+                    lo = jnp.where(isr[None, :, None], rlo[:, r], fields.aabb_lo[env[:, None], g[None, :]])
+                    hi = jnp.where(isr[None, :, None], rhi[:, r], fields.aabb_hi[env[:, None], g[None, :]])
+                    bounds.append((lo, hi))
+                (lo1, hi1), (lo2, hi2) = bounds
+                # float32 slack, relative to the coordinates' size: never drop a touching pair
+                slack = margin + 1e-5 * (1.0 + jnp.abs(lo1) + jnp.abs(hi1) + jnp.abs(lo2) + jnp.abs(hi2))
+                cand = jnp.all((lo1 <= hi2 + slack) & (lo2 <= hi1 + slack), axis=-1)  # [B, P]
+            flat = cand.reshape(-1)
+            N = B * P
+            count = jnp.sum(flat, dtype=jnp.int32)
+            order = jnp.full(N, N, dtype=jnp.int32).at[jnp.where(flat, jnp.cumsum(flat, dtype=jnp.int32) - 1, N)].set(
+                jnp.arange(N, dtype=jnp.int32), mode="drop")
+            C = int(min(N, max(256, int(np.ceil(pair_chunk * B)))))
+
+            def step(carry, fkey=fkey, pairs_g=pairs_g, order=order, P=P, N=N, C=C):
+                i, hit = carry
+                idx = jax.lax.dynamic_slice(order, (i * C,), (C,))
+                ok = idx < N
+                idx = jnp.where(ok, idx, 0)
+                st, pidx = idx // P, idx % P
+                dist = narrow(fkey, pairs_g, fields, env, st, pidx, rpos, rmat)
+                bad = ok & ~(dist >= margin)  # NaN distances count as collisions
+                return i + 1, hit.at[jnp.where(bad, st, B)].set(True, mode="drop")
+
+            order = jnp.concatenate([order, jnp.full(C, N, dtype=jnp.int32)])  # dynamic_slice never clamps
+            steps = (count + C - 1) // C
+            _, hit = jax.lax.while_loop(lambda c, steps=steps: c[0] < steps, step, (jnp.int32(0), hit))
+        return ~hit & _inside(space, q)
+
+    return mx, jax.jit(batch)
 
 
 class BatchChecker:
@@ -233,10 +408,12 @@ class BatchChecker:
     `valid(env[B], q[B, d])` checks state q[b] in environment env[b]; all
     environments share one jitted function, so adding environments never
     recompiles. Batches are padded to powers of two to bound the number of
-    distinct shapes.
+    distinct shapes. `broadphase=False` selects the reference path (MJX's
+    full `collision` per state), kept for tests and benchmarks.
     """
 
-    def __init__(self, scenes: list[Scene], margin: float = 0.0, chunk: int = 1 << 16):
+    def __init__(self, scenes: list[Scene], margin: float = 0.0, chunk: int = 1 << 18,
+                 broadphase: bool = True, pair_chunk: float = PAIR_CHUNK):
         import jax
         import jax.numpy as jnp
 
@@ -248,8 +425,9 @@ class BatchChecker:
             raise ValueError("scenes of one BatchChecker must share one structure (one family, padded slots)")
         self.space, self.margin, self.chunk = scenes[0].space, float(margin), chunk
         self.compiled = compiled[0]
-        _, self._fn = _mjx_function(compiled[0], self.margin)
-        fields = [_env_fields(c.model) for c in compiled]
+        _, self._fn = _mjx_function(compiled[0], self.margin, broadphase, pair_chunk)
+        rgeoms = _robot_geoms(compiled[0])
+        fields = [_env_fields(c.model, rgeoms) for c in compiled]
         self.fields = jax.tree.map(lambda *a: jnp.asarray(np.stack(a)), *fields)
         self.checks = 0
 
@@ -272,7 +450,7 @@ class BatchChecker:
         return out
 
     def valid_jax(self, env, q):
-        """The jitted core on device arrays (no padding, no host transfer)."""
+        """The jitted core on device arrays (no padding, no host transfer): bool[B]."""
         return self._fn(self.fields, env, q)
 
 
