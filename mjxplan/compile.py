@@ -11,6 +11,11 @@ Layout of a compiled model:
     `self_collision`, copy k also carries bit k+1 in both masks, so links of
     one copy collide with each other but never with another copy.
 
+The safety margin inflates the robot's geoms (box half extents, radii and
+half lengths grow by `margin`; mesh vertices move outward by `margin`):
+MJX's convex collision functions ignore `geom_margin`, so an inflated robot is
+how both backends answer the same, conservative question.
+
 MJX has no collision function for cylinder-box, cylinder-mesh, ellipsoid-box
 and ellipsoid-mesh; cylinders and ellipsoids are therefore replaced by their
 convex meshes everywhere (CPU and MJX see the same shapes), logged once.
@@ -78,7 +83,7 @@ def _shape_vertices(gtype, size) -> np.ndarray:
     import trimesh
 
     if gtype == mujoco.mjtGeom.mjGEOM_CYLINDER:
-        mesh = trimesh.creation.cylinder(radius=size[0], height=2 * size[1], sections=24)
+        mesh = trimesh.creation.cylinder(radius=size[0], height=2 * size[1], sections=16)
     else:
         mesh = trimesh.creation.icosphere(subdivisions=2)
         mesh.apply_scale(np.asarray(size[:3]))
@@ -92,36 +97,68 @@ def _mesh_name(spec: mujoco.MjSpec, vertices: np.ndarray) -> str:
     return name
 
 
-def _add_geom(spec, body, g: Geom, contype: int, conaffinity: int, margin: float, name: str = ""):
+def inflate_vertices(v: np.ndarray, margin: float) -> np.ndarray:
+    """Move vertices outward from their centroid by `margin` (an approximate offset)."""
+    if margin <= 0:
+        return v
+    c = v.mean(axis=0)
+    r = np.linalg.norm(v - c, axis=1, keepdims=True)
+    return v + margin * (v - c) / np.maximum(r, 1e-12)
+
+
+def inflated_size(kind: str, size, margin: float) -> list[float]:
+    size = list(size) + [0.0] * (3 - len(size))
+    if margin <= 0:
+        return size[:3]
+    if kind in ("box", "ellipsoid"):
+        return [x + margin for x in size[:3]]
+    if kind == "cylinder":
+        return [size[0] + margin, size[1] + margin, size[2]]
+    if kind in ("sphere", "capsule"):
+        return [size[0] + margin] + size[1:3]
+    return size[:3]
+
+
+def _add_geom(spec, body, g: Geom, contype: int, conaffinity: int, inflate: float = 0.0, name: str = ""):
     kw = dict(type=_GEOM_TYPE[g.kind], pos=list(g.pos), quat=list(g.quat), contype=contype,
-              conaffinity=conaffinity, margin=margin, gap=0.0)
+              conaffinity=conaffinity, margin=0.0, gap=0.0)
     if name:
         kw["name"] = name
     if g.kind == "mesh":
         geom = body.add_geom(**kw)
-        geom.meshname = _mesh_name(spec, hull_vertices(g.vertices))
+        geom.meshname = _mesh_name(spec, inflate_vertices(hull_vertices(g.vertices), inflate))
     elif g.kind in ("cylinder", "ellipsoid"):
         _log_once(f"{g.kind} geoms are replaced by convex meshes: MJX lacks {g.kind}-box/mesh collisions")
         kw["type"] = mujoco.mjtGeom.mjGEOM_MESH
         geom = body.add_geom(**kw)
-        geom.meshname = _mesh_name(spec, _shape_vertices(_GEOM_TYPE[g.kind], g.size))
+        geom.meshname = _mesh_name(spec, _shape_vertices(_GEOM_TYPE[g.kind], inflated_size(g.kind, g.size, inflate)))
     else:
-        size = list(g.size) + [0.0] * (3 - len(g.size))
-        geom = body.add_geom(size=size[:3], **kw)
+        geom = body.add_geom(size=inflated_size(g.kind, g.size, inflate), **kw)
     if g.rgba is not None:
         geom.rgba = list(g.rgba)
     return geom
 
 
-def _convert_model_geoms(spec: mujoco.MjSpec) -> None:
-    """Replace cylinders/ellipsoids of an MJCF/URDF robot by convex meshes."""
+_KIND = {v: k for k, v in _GEOM_TYPE.items()}
+
+
+def _convert_model_geoms(spec: mujoco.MjSpec, inflate: float) -> None:
+    """Replace cylinders/ellipsoids of an MJCF/URDF robot by convex meshes; inflate by the margin."""
     for geom in spec.geoms:
+        kind = _KIND.get(geom.type)
         if geom.type in _CONVERT:
-            kind = "cylinder" if geom.type == mujoco.mjtGeom.mjGEOM_CYLINDER else "ellipsoid"
             _log_once(f"{kind} geoms are replaced by convex meshes: MJX lacks {kind}-box/mesh collisions")
-            verts = _shape_vertices(geom.type, list(geom.size))
+            verts = _shape_vertices(geom.type, inflated_size(kind, list(geom.size), inflate))
             geom.type = mujoco.mjtGeom.mjGEOM_MESH
             geom.meshname = _mesh_name(spec, verts)
+        elif geom.type == mujoco.mjtGeom.mjGEOM_MESH and inflate > 0:
+            mesh = spec.mesh(geom.meshname)
+            if mesh is not None and len(mesh.uservert):
+                v = np.asarray(mesh.uservert, dtype=float).reshape(-1, 3) * np.asarray(mesh.scale)
+                mesh.uservert = inflate_vertices(v, inflate).ravel().tolist()
+                mesh.scale = [1.0, 1.0, 1.0]
+        elif kind is not None and inflate > 0:
+            geom.size = inflated_size(kind, list(geom.size), inflate)
 
 
 def _base_joints(body, mobile: str, prefix: str) -> None:
@@ -153,9 +190,9 @@ def _add_robot(spec: mujoco.MjSpec, robot: Robot, k: int, margin: float) -> None
         _add_geom(spec, base, g, contype, conaff, margin, name=f"{prefix}g{i}")
     if robot.mjcf is not None:
         child = mujoco.MjSpec.from_string(robot.mjcf)
-        _convert_model_geoms(child)
+        _convert_model_geoms(child, margin)
         for geom in child.geoms:
-            geom.contype, geom.conaffinity, geom.margin, geom.gap = contype, conaff, margin, 0.0
+            geom.contype, geom.conaffinity, geom.margin, geom.gap = contype, conaff, 0.0, 0.0
         top = child.worldbody.first_body()
         if top is None:
             raise ValueError(f"robot {robot.name!r}: its model has no body")
@@ -193,7 +230,7 @@ def build_spec(scene: Scene, copies: int = 1, margin: float = 0.0) -> mujoco.MjS
         pos = list(ob.pos) if ob.active else list(PARK + [0.0, 10.0 * i, 0.0])
         body = spec.worldbody.add_body(name=f"obs_{ob.name}", pos=pos, quat=list(ob.quat), mocap=True)
         for j, g in enumerate(ob.geoms):
-            _add_geom(spec, body, g, 0, 1, margin, name=f"obs_{ob.name}_g{j}")
+            _add_geom(spec, body, g, 0, 1, 0.0, name=f"obs_{ob.name}_g{j}")
     for k in range(copies):
         _add_robot(spec, scene.robot, k, margin)
     return spec
