@@ -61,6 +61,7 @@ def main() -> None:
     ap.add_argument("--envs", type=int, default=64, help="environments in the MJX batch")
     ap.add_argument("--pair-chunks", default=str(PAIR_CHUNK), help="narrowphase chunk fractions (comma list)")
     ap.add_argument("--reference", action="store_true", help="also time MJX's full collision (the old checker)")
+    ap.add_argument("--reference-max", type=int, default=1 << 20, help="largest batch for --reference")
     ap.add_argument("--scenes", default="cleaning_robot,cleaning_robot_40")
     args = ap.parse_args()
     backend = jax.default_backend()
@@ -104,6 +105,8 @@ def main() -> None:
         for n in sizes:
             env, qq = jnp.asarray(env_np[:n]), jnp.asarray(q_np[:n])
             for name, bp, chunk in variants:
+                if not bp and n > args.reference_max:
+                    continue
                 bc = BatchChecker(scenes, broadphase=bp, pair_chunk=chunk)
                 t0 = time.perf_counter()
                 ok = np.asarray(bc.valid_jax(env, qq))  # compile

@@ -1,8 +1,8 @@
 """Validity checking: single states on MuJoCo's C collision, batches on C or MJX.
 
 A state is valid when it is finite, inside the space's bounds, and no robot
-geom is closer than `margin` to an obstacle (or, with self-collision, to
-another link of the same robot). Both backends answer that same question:
+geom, inflated by `margin` (see compile.py), touches an obstacle (or, with
+self-collision, another link of the same robot). Both backends answer that same question:
 
 * ``cpu``: a model holding `copies` robot instances; one `mj_kinematics` +
   `mj_collision` call checks `copies` states, which amortises the Python
@@ -197,7 +197,7 @@ def _env_fields(model: mujoco.MjModel, robot_geoms: np.ndarray) -> _EnvFields:
                       model.geom_rbound.copy(), model.body_pos[bodies].copy(), model.body_quat[bodies].copy())
 
 
-_MJX_CACHE: dict = {}  # (structure, margin, options) -> (mjx model, jitted fn); shared by every checker
+_MJX_CACHE: dict = {}  # (structure, options) -> (mjx model, jitted fn); shared by every checker
 TRACES = {"count": 0}  # how often the MJX validity function was traced (tests use it)
 PAIR_CHUNK = 0.125  # narrowphase pairs per loop step, as a fraction of the batch (see _mjx_function)
 
@@ -220,11 +220,11 @@ def _robot_geoms(compiled: Compiled) -> np.ndarray:
     return np.flatnonzero(compiled.geom_copy == 0)
 
 
-def _robot_only(compiled: Compiled) -> Compiled:
+def _robot_only(compiled: Compiled, margin: float) -> Compiled:
     """The robot alone (same joints, same geom order) for per-state kinematics."""
     from dataclasses import replace
 
-    robot = compile_scene(replace(compiled.scene, obstacles=()), copies=1, margin=0.0)
+    robot = compile_scene(replace(compiled.scene, obstacles=()), copies=1, margin=margin)
     full, alone = compiled.model, robot.model
     ids = _robot_geoms(compiled)
     if alone.ngeom != len(ids) or not np.array_equal(alone.geom_type, full.geom_type[ids]):
@@ -244,9 +244,9 @@ def _mjx_function(compiled: Compiled, margin: float, broadphase: bool = True, pa
       1. robot geoms are posed per state by kinematics of the robot alone;
          obstacle poses and world AABBs are per-environment constants;
       2. a pair (as MJX's collision driver groups them, one group per
-         collision function and mesh) is a candidate when the world AABBs,
-         grown by the margin, overlap; others are farther apart than the
-         margin on some axis, hence farther apart in space;
+         collision function and mesh) is a candidate when the world AABBs
+         overlap (up to float32 slack); others are apart on some axis, hence
+         apart in space (the margin is already in the inflated robot geoms);
       3. candidates of the whole batch are compacted (cumsum + scatter) and
          run, `pair_chunk * B` at a time in a while loop until none is left,
          through the very narrowphase function MJX's driver would call, on
@@ -254,7 +254,9 @@ def _mjx_function(compiled: Compiled, margin: float, broadphase: bool = True, pa
     No pair is ever dropped, so there is no overflow case and no host recheck;
     the function is jittable with static shapes and usable inside other jits.
     """
-    key = (compiled.structure, margin, broadphase, pair_chunk)
+    # the margin lives in the compiled geometry (sizes are traced fields, mesh vertices are in
+    # the structure hash), so one function serves every margin of a structure
+    key = (compiled.structure, broadphase, pair_chunk)
     if key in _MJX_CACHE:
         return _MJX_CACHE[key]
     fn = (_broadphase_fn if broadphase else _full_fn)(compiled, margin, pair_chunk)
@@ -288,7 +290,7 @@ def _full_fn(compiled: Compiled, margin: float, pair_chunk: float):
         d = mjx.kinematics(m, d)
         d = mjx.collision(m, d)
         dist = d._impl.contact.dist if hasattr(d, "_impl") else d.contact.dist
-        return jnp.all(dist >= margin) if dist.size else jnp.bool_(True)
+        return jnp.all(dist >= 0.0) if dist.size else jnp.bool_(True)
 
     def batch(fields, env, q):
         TRACES["count"] += 1
@@ -307,7 +309,7 @@ def _broadphase_fn(compiled: Compiled, margin: float, pair_chunk: float):
     mjx = _quiet_mjx()
     mx = mjx.put_model(compiled.model)
     d0 = mjx.make_data(mx)
-    robot = _robot_only(compiled)
+    robot = _robot_only(compiled, margin)
     rx = mjx.put_model(robot.model)
     rd0 = mjx.make_data(rx)
     radr = jnp.asarray(robot.qpos_adr[0])
@@ -375,7 +377,7 @@ def _broadphase_fn(compiled: Compiled, margin: float, pair_chunk: float):
                     bounds.append((lo, hi))
                 (lo1, hi1), (lo2, hi2) = bounds
                 # float32 slack, relative to the coordinates' size: never drop a touching pair
-                slack = margin + 1e-5 * (1.0 + jnp.abs(lo1) + jnp.abs(hi1) + jnp.abs(lo2) + jnp.abs(hi2))
+                slack = 1e-5 * (1.0 + jnp.abs(lo1) + jnp.abs(hi1) + jnp.abs(lo2) + jnp.abs(hi2))
                 cand = jnp.all((lo1 <= hi2 + slack) & (lo2 <= hi1 + slack), axis=-1)  # [B, P]
             flat = cand.reshape(-1)
             N = B * P
@@ -391,7 +393,7 @@ def _broadphase_fn(compiled: Compiled, margin: float, pair_chunk: float):
                 idx = jnp.where(ok, idx, 0)
                 st, pidx = idx // P, idx % P
                 dist = narrow(fkey, pairs_g, fields, env, st, pidx, rpos, rmat)
-                bad = ok & ~(dist >= margin)  # NaN distances count as collisions
+                bad = ok & ~(dist >= 0.0)  # NaN distances count as collisions
                 return i + 1, hit.at[jnp.where(bad, st, B)].set(True, mode="drop")
 
             order = jnp.concatenate([order, jnp.full(C, N, dtype=jnp.int32)])  # dynamic_slice never clamps
@@ -406,10 +408,12 @@ class BatchChecker:
     """MJX validity over many environments of one family (one structure).
 
     `valid(env[B], q[B, d])` checks state q[b] in environment env[b]; all
-    environments share one jitted function, so adding environments never
-    recompiles. Batches are padded to powers of two to bound the number of
+    environments share one jitted function (their fields are traced), so
+    other environments of the family never recompile. Batches and the
+    environment axis are padded to powers of two to bound the number of
     distinct shapes. `broadphase=False` selects the reference path (MJX's
-    full `collision` per state), kept for tests and benchmarks.
+    full `collision` per state), kept for tests and benchmarks; `pair_chunk`
+    sizes the narrowphase steps (see `_mjx_function`).
     """
 
     def __init__(self, scenes: list[Scene], margin: float = 0.0, chunk: int = 1 << 18,
@@ -428,7 +432,11 @@ class BatchChecker:
         _, self._fn = _mjx_function(compiled[0], self.margin, broadphase, pair_chunk)
         rgeoms = _robot_geoms(compiled[0])
         fields = [_env_fields(c.model, rgeoms) for c in compiled]
+        # pad the environment axis to a power of two (repeating the last one): checkers
+        # of one family with a similar number of environments share one compilation
+        fields += [fields[-1]] * ((1 << int(np.ceil(np.log2(len(fields))))) - len(fields))
         self.fields = jax.tree.map(lambda *a: jnp.asarray(np.stack(a)), *fields)
+        self.envs = len(compiled)
         self.checks = 0
 
     def valid(self, env, q) -> np.ndarray:
@@ -437,6 +445,10 @@ class BatchChecker:
         env = np.asarray(env, dtype=np.int32).reshape(-1)
         q = np.atleast_2d(np.asarray(q, dtype=np.float32))
         n = len(q)
+        if len(env) != n:
+            raise ValueError(f"got {len(env)} environment indices for {n} states")
+        if n and (env.min() < 0 or env.max() >= self.envs):
+            raise ValueError(f"environment index out of range 0..{self.envs - 1}")
         self.checks += n
         out = np.empty(n, dtype=bool)
         for s in range(0, n, self.chunk):
