@@ -11,9 +11,11 @@ per (scene, backend, batch size, variant) with checks/s and the ratio to the
 loop. MJX rows also give `disagree`: on the first `--states` states, how many
 answers differ from the CPU checker (mj_collision) in the same environments.
 
-Variants: `mjx_<platform>` is the default checker (AABB broadphase, compacted
-narrowphase, `pair_chunk` in the row); `--reference` adds `mjx_full`, MJX's own
-`collision` on every pair of every state (what the checker did before).
+Variants: `mjx_<platform>` is the default checker's jitted core on device arrays
+(AABB broadphase, compacted narrowphase, `pair_chunk` in the row);
+`mjx_<platform>_host` is `BatchChecker.valid` on numpy arrays (chunking, padding
+and transfers included); `--reference` adds `mjx_full`, MJX's own `collision` on
+every pair of every state (what the checker did before).
 """
 from __future__ import annotations
 
@@ -51,6 +53,13 @@ def _floats(text: str, kind=float) -> list:
     return [kind(x) for x in text.split(",") if x]
 
 
+def _with_precision(precision, fn, *args):
+    import jax
+
+    with jax.default_matmul_precision(precision):
+        return fn(*args)
+
+
 def main() -> None:
     import jax
     import jax.numpy as jnp
@@ -60,8 +69,10 @@ def main() -> None:
     ap.add_argument("--gpu-states", default=str(1 << 20), help="states per batch on an accelerator (comma list)")
     ap.add_argument("--envs", type=int, default=64, help="environments in the MJX batch")
     ap.add_argument("--pair-chunks", default=str(PAIR_CHUNK), help="narrowphase chunk fractions (comma list)")
+    ap.add_argument("--highest", action="store_true", help="also time the checker with float32 matmuls at full precision")
     ap.add_argument("--reference", action="store_true", help="also time MJX's full collision (the old checker)")
     ap.add_argument("--reference-max", type=int, default=1 << 20, help="largest batch for --reference")
+    ap.add_argument("--host-chunks", default=str(1 << 18), help="BatchChecker.valid chunk sizes to time (comma list)")
     ap.add_argument("--scenes", default="cleaning_robot,cleaning_robot_40")
     args = ap.parse_args()
     backend = jax.default_backend()
@@ -99,22 +110,27 @@ def main() -> None:
         for e in np.unique(env_np[:k]):
             sel = np.flatnonzero(env_np[:k] == e)
             truth[sel] = Checker(scenes[e], backend="cpu").valid(q_np[sel].astype(float))
-        variants = [("mjx_" + backend, True, c) for c in _floats(args.pair_chunks)]
+        variants = [("mjx_" + backend, True, c, None) for c in _floats(args.pair_chunks)]
+        if args.highest:
+            variants.append(("mjx_" + backend + "_highest", True, PAIR_CHUNK, "highest"))
         if args.reference:
-            variants.append(("mjx_full", False, PAIR_CHUNK))
+            variants.append(("mjx_full", False, PAIR_CHUNK, None))
         for n in sizes:
             env, qq = jnp.asarray(env_np[:n]), jnp.asarray(q_np[:n])
-            for name, bp, chunk in variants:
+            for name, bp, chunk, precision in variants:
                 if not bp and n > args.reference_max:
                     continue
                 bc = BatchChecker(scenes, broadphase=bp, pair_chunk=chunk)
+                fn = bc.valid_jax
+                if precision:  # matmul precision is part of jit's cache key: a separate compilation
+                    fn = jax.jit(lambda e, x, bc=bc, p=precision: _with_precision(p, bc.valid_jax, e, x))
                 t0 = time.perf_counter()
-                ok = np.asarray(bc.valid_jax(env, qq))  # compile
+                ok = np.asarray(fn(env, qq))  # compile
                 compile_s = time.perf_counter() - t0
 
                 def mjx_rate():
                     t0 = time.perf_counter()
-                    bc.valid_jax(env, qq).block_until_ready()
+                    fn(env, qq).block_until_ready()
                     return n / (time.perf_counter() - t0)
 
                 kk = min(k, n)
@@ -124,6 +140,17 @@ def main() -> None:
                 if bp:
                     extra["pair_chunk"] = chunk
                 emit(name, best_of(mjx_rate), **extra)
+            if backend != "cpu":  # the host API: numpy in, numpy out, chunked, transfers included
+                for host_chunk in _floats(args.host_chunks, int):
+                    bc = BatchChecker(scenes, chunk=host_chunk)
+                    bc.valid(env_np[:n], q_np[:n])  # compile
+
+                    def host_rate():
+                        t0 = time.perf_counter()
+                        bc.valid(env_np[:n], q_np[:n])
+                        return n / (time.perf_counter() - t0)
+
+                    emit(f"mjx_{backend}_host", best_of(host_rate), batch=n, chunk=host_chunk)
 
 
 if __name__ == "__main__":

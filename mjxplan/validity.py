@@ -179,9 +179,12 @@ class _EnvFields(NamedTuple):
 
 def _world_aabb(aabb: np.ndarray, xpos: np.ndarray, xmat: np.ndarray):
     """World AABB (lo, hi) of boxes `aabb` [..., 6] (local centre, half) posed at xpos/xmat."""
-    xp = np if isinstance(xpos, np.ndarray) else __import__("jax.numpy", fromlist=["x"])
-    c = xpos + xp.einsum("...ij,...j->...i", xmat, aabb[..., :3])
-    h = xp.einsum("...ij,...j->...i", xp.abs(xmat), aabb[..., 3:])
+    if isinstance(xpos, np.ndarray):
+        c = xpos + np.einsum("...ij,...j->...i", xmat, aabb[..., :3])
+        h = np.einsum("...ij,...j->...i", np.abs(xmat), aabb[..., 3:])
+    else:  # elementwise products: no TF32 matmul rounding on GPUs
+        c = xpos + (xmat * aabb[..., None, :3]).sum(-1)
+        h = (abs(xmat) * aabb[..., None, 3:]).sum(-1)
     return c - h, c + h
 
 
