@@ -7,9 +7,10 @@ self-collision, another link of the same robot). Both backends answer that same 
 * ``cpu``: a model holding `copies` robot instances; one `mj_kinematics` +
   `mj_collision` call checks `copies` states, which amortises the Python
   overhead that dominates a per-state loop. Fastest on the CPU.
-* ``mjx``: `jit(vmap(...))` over states and over environments of one family
+* ``mjx``: one jitted function per family over states and environments
   (their per-environment fields are traced arguments, so one compilation
-  serves every environment). Fastest on a GPU.
+  serves every environment): an exact AABB broadphase, then MJX's own
+  narrowphase on the candidate pairs only (see `_mjx_function`). Fastest on a GPU.
 
 Motions are checked at the states `interpolate(q0, q1, k/n)`, k = 0..n, with
 n = ceil(distance / (resolution * max_extent)): `resolution` is a fraction
@@ -297,8 +298,9 @@ def _full_fn(compiled: Compiled, margin: float, pair_chunk: float):
 
     def batch(fields, env, q):
         TRACES["count"] += 1
-        per = jax.tree.map(lambda a: a[env], fields)
-        return jax.vmap(one)(per, q) & _inside(space, q)
+        with jax.default_matmul_precision("highest"):  # see _broadphase_fn
+            per = jax.tree.map(lambda a: a[env], fields)
+            return jax.vmap(one)(per, q) & _inside(space, q)
 
     return mx, jax.jit(batch)
 
@@ -360,7 +362,13 @@ def _broadphase_fn(compiled: Compiled, margin: float, pair_chunk: float):
         return dist.reshape(n, func.ncon).min(axis=1)
 
     def batch(fields, env, q):
+        # GPUs run float32 matmuls in TF32 by default: ~1e-4 m errors in MJX's geometry flip
+        # mm-deep contacts (4% of boundary states in rigid2d on an H200); full precision costs ~10%
         TRACES["count"] += 1
+        with jax.default_matmul_precision("highest"):
+            return _batch(fields, env, q)
+
+    def _batch(fields, env, q):
         B = q.shape[0]
         rpos, rmat = robot_pose(fields, env, q)
         rlo, rhi = _world_aabb(fields.geom_aabb[env[:, None], rgeoms[None, :]], rpos, rmat)  # [B, Gr, 3]
@@ -384,10 +392,12 @@ def _broadphase_fn(compiled: Compiled, margin: float, pair_chunk: float):
                 cand = jnp.all((lo1 <= hi2 + slack) & (lo2 <= hi1 + slack), axis=-1)  # [B, P]
             flat = cand.reshape(-1)
             N = B * P
+            if N + B >= 2**31:
+                raise ValueError(f"batch of {B} states x {P} geom pairs is too large for int32 indices; split it")
             count = jnp.sum(flat, dtype=jnp.int32)
             order = jnp.full(N, N, dtype=jnp.int32).at[jnp.where(flat, jnp.cumsum(flat, dtype=jnp.int32) - 1, N)].set(
                 jnp.arange(N, dtype=jnp.int32), mode="drop")
-            C = int(min(N, max(256, int(np.ceil(pair_chunk * B)))))
+            C = int(max(1, min(N, max(256, int(np.ceil(pair_chunk * B))))))
 
             def step(carry, fkey=fkey, pairs_g=pairs_g, order=order, P=P, N=N, C=C):
                 i, hit = carry
@@ -399,7 +409,8 @@ def _broadphase_fn(compiled: Compiled, margin: float, pair_chunk: float):
                 bad = ok & ~(dist >= 0.0)  # NaN distances count as collisions
                 return i + 1, hit.at[jnp.where(bad, st, B)].set(True, mode="drop")
 
-            order = jnp.concatenate([order, jnp.full(C, N, dtype=jnp.int32)])  # dynamic_slice never clamps
+            # padded by one chunk, so that dynamic_slice (which clamps its start) never shifts the last one
+            order = jnp.concatenate([order, jnp.full(C, N, dtype=jnp.int32)])
             steps = (count + C - 1) // C
             _, hit = jax.lax.while_loop(lambda c, steps=steps: c[0] < steps, step, (jnp.int32(0), hit))
         return ~hit & _inside(space, q)
@@ -454,6 +465,8 @@ class BatchChecker:
             raise ValueError(f"environment index out of range 0..{self.envs - 1}")
         self.checks += n
         out = np.empty(n, dtype=bool)
+        if n == 0:
+            return out
         for s in range(0, n, self.chunk):
             e, qq = env[s:s + self.chunk], q[s:s + self.chunk]
             m = len(qq)
