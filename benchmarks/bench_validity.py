@@ -53,13 +53,6 @@ def _floats(text: str, kind=float) -> list:
     return [kind(x) for x in text.split(",") if x]
 
 
-def _with_precision(precision, fn, *args):
-    import jax
-
-    with jax.default_matmul_precision(precision):
-        return fn(*args)
-
-
 def main() -> None:
     import jax
     import jax.numpy as jnp
@@ -69,7 +62,6 @@ def main() -> None:
     ap.add_argument("--gpu-states", default=str(1 << 20), help="states per batch on an accelerator (comma list)")
     ap.add_argument("--envs", type=int, default=64, help="environments in the MJX batch")
     ap.add_argument("--pair-chunks", default=str(PAIR_CHUNK), help="narrowphase chunk fractions (comma list)")
-    ap.add_argument("--highest", action="store_true", help="also time the checker with float32 matmuls at full precision")
     ap.add_argument("--reference", action="store_true", help="also time MJX's full collision (the old checker)")
     ap.add_argument("--reference-max", type=int, default=1 << 20, help="largest batch for --reference")
     ap.add_argument("--host-chunks", default=str(1 << 18), help="BatchChecker.valid chunk sizes to time (comma list)")
@@ -110,20 +102,16 @@ def main() -> None:
         for e in np.unique(env_np[:k]):
             sel = np.flatnonzero(env_np[:k] == e)
             truth[sel] = Checker(scenes[e], backend="cpu").valid(q_np[sel].astype(float))
-        variants = [("mjx_" + backend, True, c, None) for c in _floats(args.pair_chunks)]
-        if args.highest:
-            variants.append(("mjx_" + backend + "_highest", True, PAIR_CHUNK, "highest"))
+        variants = [("mjx_" + backend, True, c) for c in _floats(args.pair_chunks)]
         if args.reference:
-            variants.append(("mjx_full", False, PAIR_CHUNK, None))
+            variants.append(("mjx_full", False, PAIR_CHUNK))
         for n in sizes:
             env, qq = jnp.asarray(env_np[:n]), jnp.asarray(q_np[:n])
-            for name, bp, chunk, precision in variants:
+            for name, bp, chunk in variants:
                 if not bp and n > args.reference_max:
                     continue
                 bc = BatchChecker(scenes, broadphase=bp, pair_chunk=chunk)
                 fn = bc.valid_jax
-                if precision:  # matmul precision is part of jit's cache key: a separate compilation
-                    fn = jax.jit(lambda e, x, bc=bc, p=precision: _with_precision(p, bc.valid_jax, e, x))
                 t0 = time.perf_counter()
                 ok = np.asarray(fn(env, qq))  # compile
                 compile_s = time.perf_counter() - t0
