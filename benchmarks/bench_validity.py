@@ -64,7 +64,7 @@ def main() -> None:
     ap.add_argument("--pair-chunks", default=str(PAIR_CHUNK), help="narrowphase chunk fractions (comma list)")
     ap.add_argument("--reference", action="store_true", help="also time MJX's full collision (the old checker)")
     ap.add_argument("--reference-max", type=int, default=1 << 20, help="largest batch for --reference")
-    ap.add_argument("--host-chunks", default=str(1 << 18), help="BatchChecker.valid chunk sizes to time (comma list)")
+    ap.add_argument("--host-chunks", default=str(1 << 20), help="BatchChecker.valid chunk sizes to time (comma list)")
     ap.add_argument("--scenes", default="cleaning_robot,cleaning_robot_40")
     args = ap.parse_args()
     backend = jax.default_backend()

@@ -430,7 +430,7 @@ class BatchChecker:
     sizes the narrowphase steps (see `_mjx_function`).
     """
 
-    def __init__(self, scenes: list[Scene], margin: float = 0.0, chunk: int = 1 << 18,
+    def __init__(self, scenes: list[Scene], margin: float = 0.0, chunk: int = 1 << 20,
                  broadphase: bool = True, pair_chunk: float = PAIR_CHUNK):
         import jax
         import jax.numpy as jnp
