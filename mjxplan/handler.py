@@ -595,7 +595,8 @@ def print_summary(manifest: dict, stats: dict, console) -> None:
     t = Table(title=f"dataset: {manifest['counts']['paths']} paths in {manifest['counts']['envs_done']}"
                     f"/{manifest['counts']['envs']} environments (means per query or path)")
     for col in ("planner", "queries", "success", "paths", "time/s", "cost", "length", "states", "re-check\nfails"):
-        t.add_column(col, justify="left" if col == "planner" else "right", no_wrap=True)
+        t.add_column(col, justify="left" if col == "planner" else "right", no_wrap=True,
+                     min_width=max(len(x) for x in col.split("\n")))
     plan_t = math.fsum(s["plan_time_sum"] for s in stats["envs"].values())
     calls = sum(s["plan_calls"] for s in stats["envs"].values())
 
@@ -606,7 +607,7 @@ def print_summary(manifest: dict, stats: dict, console) -> None:
         t.add_row(name, str(s["queries"]), f"{100 * s['success_rate']:.1f}%", str(s["paths"]),
                   f(plan_t / calls if calls else None, ".4f"), f(s["mean_cost"]), f(s["mean_length"]),
                   f(s["mean_states"], ".1f"), str(s["recheck_failures"]))
-    console.print(t, width=max(console.width, 100))
+    console.print(t)
 
 
 # -- the run --------------------------------------------------------------------
@@ -661,7 +662,7 @@ def run_generation(cfg, out: Path, overwrite: bool = False, progress: bool = Tru
     if m["complete"]:
         _encode(output, rcfg)
     if progress:
-        print_summary(m, output.stats, Console())
+        print_summary(m, output.stats, Console(width=max(Console().width, 110)))
     c = m["counts"]
     if c["recheck_failures"]:
         err.print(f"[bold yellow]warning:[/] {c['recheck_failures']} of {c['solved']} planner outputs "
