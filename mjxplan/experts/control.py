@@ -1,0 +1,670 @@
+"""Kinodynamic and physics-based experts: control planners over state propagators.
+
+    cfg = ControlExpertConfig(planner="RRT", model="car", time_limit=2.0, propagation_step=0.1)
+    expert = make_control_expert(scene, cfg)      # or a validity.Checker
+    res = expert.solve(start, goal, seed=3)       # ControlPlanResult
+    res.path [T, d]     configurations in the scene's space (the robot's waypoints)
+    res.states [T, n]   full model states (pose + velocity; physics: all bodies' qpos + qvel)
+    res.controls [T-1, m], res.durations [T-1] (seconds)
+
+Planners (`control_planner_names()`):
+  * OMPL's control module through the ompl 2.0.1 wheel: RRT, KPIECE1, EST,
+    SyclopRRT, SyclopEST (Syclop over an x-y grid decomposition). OMPL
+    calls back into Python once per propagation step.
+  * mjxplan's own (experts/kinotree.py): RRTK, a kinodynamic RRT whose
+    directed control sampler propagates K candidates in one batched call and
+    keeps the best (numpy, one vmapped MJX call, or one threaded
+    mujoco.rollout), and SST (Stable Sparse RRT, anytime).
+  * Not available: OMPL's control SST and PDST have no Python constructor in
+    the 2.0.1 wheel (the classes are exported without `__init__`; a planner
+    allocator would still have to construct them, and the wheel binds no
+    planner-by-name factory). `SST` here is mjxplan's own implementation.
+    Kautham's `omplcSSTcar` maps onto it.
+
+Models: unicycle, diffdrive, car, car2 (dynamics.py) and physics (physics.py:
+MuJoCo stepping with movable objects). `goal_bias` applies to RRT, RRTK and
+SST (the wheel exposes no setter for KPIECE1/EST, which keep OMPL's 0.05).
+"""
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..errors import UserError
+from ..scene import Scene
+from ..validity import Checker
+from .base import PlanResult
+from . import kinotree
+
+log = logging.getLogger("mjxplan")
+
+OMPL_CONTROL = ("RRT", "KPIECE1", "EST", "SyclopRRT", "SyclopEST")
+OWN_CONTROL = ("RRTK", "SST")
+UNAVAILABLE = {
+    "PDST": "OMPL's control PDST has no Python constructor in the ompl 2.0.1 wheel",
+}
+MODEL_NAMES = ("unicycle", "diffdrive", "car", "car2", "physics")
+
+
+def control_planner_names() -> tuple[str, ...]:
+    return OMPL_CONTROL + OWN_CONTROL
+
+
+def _p(default, help: str):
+    return field(default=default, metadata={"help": help})
+
+
+@dataclass(frozen=True)
+class ControlExpertConfig:
+    """A control (kinodynamic or physics) expert: planner, robot model, propagation."""
+
+    planner: str = _p("RRT", "control planner: RRT, KPIECE1, EST, SyclopRRT, SyclopEST (OMPL), RRTK, SST (mjxplan)")
+    model: str = _p("unicycle", "robot model: unicycle, diffdrive, car, car2 or physics")
+    time_limit: float = _p(2.0, "planning time limit per query (s)")
+    iterations: int = _p(0, "iteration budget for RRTK/SST instead of the time limit (0: off); reproducible")
+    propagation_step: float = _p(0.1, "propagation step (s); controls last whole numbers of steps")
+    min_duration: int = _p(1, "shortest control duration (propagation steps)")
+    max_duration: int = _p(10, "longest control duration (propagation steps)")
+    control_low: tuple[float, ...] = _p((), "lower control bounds per control (empty: from speed/turn)")
+    control_high: tuple[float, ...] = _p((), "upper control bounds per control (empty: from speed/turn)")
+    speed: float = _p(1.0, "largest translational speed (m/s); Kautham ControlBound_Tras")
+    turn: float = _p(1.0, "largest yaw rate (unicycle, rad/s) or steering angle (car, car2, rad); "
+                          "Kautham ControlBound_Rot")
+    forward_only: bool = _p(False, "no driving backwards; Kautham OnlyForward (0/1)")
+    car_length: float = _p(0.5, "wheelbase of car/car2; Kautham CarLength")
+    accel: float = _p(1.0, "largest acceleration of car2 (m/s^2)")
+    goal_tolerance: float = _p(0.02, "goal region radius, fraction of the space extent (pose distance; "
+                                     "for object goals, of the object's position)")
+    goal_bias: float = _p(0.05, "probability of sampling the goal (RRT, RRTK, SST)")
+    goal: str = _p("", "goal kind: robot (a robot pose) or object:NAME (push NAME to the goal's x, y); "
+                       "empty: the scene's physics goal, else robot")
+    candidates: int = _p(8, "controls propagated per extension by RRTK's directed sampler (K)")
+    resolution: float = _p(0.005, "validity checking resolution along propagated segments, fraction of the extent")
+    margin: float = _p(0.0, "robot inflation for validity checks (m)")
+    backend: str = _p("auto", "propagation backend for physics: cpu, rollout (mujoco.rollout), mjx or auto")
+    params: dict = field(default_factory=dict, metadata={"help": "extra parameters: SST selection_radius/pruning_radius (fractions of the extent), "
+                          "Syclop grid, diffdrive wheel_radius/wheel_distance/wheel_speed, physics settings"})
+
+    def __post_init__(self):
+        if self.model not in MODEL_NAMES:
+            raise UserError(f"unknown robot model {self.model!r}; valid: {', '.join(MODEL_NAMES)}")
+        if self.planner in UNAVAILABLE:
+            raise UserError(f"planner {self.planner!r} is unavailable ({UNAVAILABLE[self.planner]}); "
+                            f"valid: {', '.join(control_planner_names())}")
+        if self.planner not in control_planner_names():
+            raise UserError(f"unknown control planner {self.planner!r}; valid: {', '.join(control_planner_names())}")
+        for name in ("time_limit", "propagation_step", "goal_tolerance", "resolution"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise UserError(f"control expert: {name} must be positive, got {v}")
+        if not 0 <= self.goal_bias <= 1:
+            raise UserError(f"control expert: goal_bias must be in [0, 1], got {self.goal_bias}")
+        if self.candidates < 1:
+            raise UserError(f"control expert: candidates must be at least 1, got {self.candidates}")
+        if self.backend not in ("auto", "cpu", "rollout", "mjx"):
+            raise UserError(f"control expert: unknown backend {self.backend!r}; valid: auto, cpu, rollout, mjx")
+
+
+@dataclass
+class ControlPlanResult(PlanResult):
+    """A PlanResult whose path carries the controls that produce it."""
+
+    states: np.ndarray | None = None  # [T, n] model states
+    controls: np.ndarray | None = None  # [T-1, m]
+    durations: np.ndarray | None = None  # [T-1] seconds
+    goal_distance: float = math.inf
+    iterations: int = 0
+
+
+# -- models and propagators ------------------------------------------------------------
+def model_from_config(cfg: ControlExpertConfig):
+    from ..dynamics import make_model
+
+    kw: dict = {"control_low": tuple(cfg.control_low), "control_high": tuple(cfg.control_high)}
+    if cfg.model == "unicycle":
+        kw.update(speed=cfg.speed, turn=cfg.turn, forward_only=cfg.forward_only)
+    elif cfg.model == "car":
+        kw.update(length=cfg.car_length, speed=cfg.speed, steer=cfg.turn, forward_only=cfg.forward_only)
+    elif cfg.model == "car2":
+        kw.update(length=cfg.car_length, speed=cfg.speed, steer=cfg.turn, accel=cfg.accel,
+                  forward_only=cfg.forward_only)
+    elif cfg.model == "diffdrive":
+        kw.update(forward_only=cfg.forward_only,
+                  **{k: float(cfg.params[k]) for k in ("wheel_radius", "wheel_distance", "wheel_speed")
+                     if k in cfg.params})
+    return make_model(cfg.model, **kw)
+
+
+def settings_from_config(cfg: ControlExpertConfig):
+    from ..dynamics import PropagationSettings
+
+    return PropagationSettings(cfg.propagation_step, cfg.min_duration, cfg.max_duration, cfg.resolution)
+
+
+def _small_batch_validity(checker: Checker):
+    """Checker.valid for batches, valid_one for the 1-2 states of an OMPL callback."""
+    def valid(q):
+        q = np.atleast_2d(q)
+        if len(q) <= 4:
+            return np.array([checker.valid_one(x) for x in q], dtype=bool)
+        return checker.valid(q)
+    return valid
+
+
+def make_propagator(scene: Scene, cfg: ControlExpertConfig, checker: Checker | None = None, start_config=None):
+    """The propagator of `cfg.model` in `scene` (analytic or physics)."""
+    settings = settings_from_config(cfg)
+    if cfg.model == "physics":
+        from ..physics import PhysicsPropagator, PhysicsWorld
+
+        world = PhysicsWorld(scene, margin=cfg.margin, **physics_params(cfg))
+        return PhysicsPropagator(world, settings, backend=cfg.backend)
+    from ..dynamics import Propagator
+
+    model = model_from_config(cfg)
+    checker = checker or Checker(scene, margin=cfg.margin, backend="cpu")
+    return Propagator(model, scene, _small_batch_validity(checker), settings, start_config=start_config)
+
+
+def physics_params(cfg: ControlExpertConfig) -> dict:
+    from ..physics import PHYSICS_KEYS
+
+    out = {"speed": cfg.speed, "turn": cfg.turn, "forward_only": cfg.forward_only}
+    out.update({k: v for k, v in cfg.params.items() if k in PHYSICS_KEYS})
+    if cfg.control_low or cfg.control_high:
+        out["control_low"], out["control_high"] = tuple(cfg.control_low), tuple(cfg.control_high)
+    return out
+
+
+# -- goals ----------------------------------------------------------------------------
+class PoseGoal:
+    """Reach a robot pose: the propagator's distance on the pose (and extra) entries."""
+
+    def __init__(self, prop, goal_state: np.ndarray, tolerance: float):
+        self.prop, self.x, self.tolerance = prop, np.asarray(goal_state, dtype=float), float(tolerance)
+
+    def distance(self, X: np.ndarray) -> np.ndarray:
+        X = np.atleast_2d(X)
+        from ..spaces import wrap_angle
+
+        d = np.linalg.norm(X[:, :2] - self.x[:2], axis=-1) + 0.5 * np.abs(wrap_angle(X[:, 2] - self.x[2]))
+        return np.where(np.all(np.isfinite(X[:, :3]), axis=-1), d, np.inf)
+
+    def sample(self, rng) -> np.ndarray:
+        x = self.prop.sample_states(rng, 1)[0]
+        x[:3] = self.x[:3]
+        return x
+
+
+class ObjectGoal:
+    """Bring a movable object's x, y within `tolerance` of a target (push)."""
+
+    def __init__(self, prop, name: str, target_xy, tolerance: float):
+        self.prop, self.name = prop, name
+        self.xy, self.tolerance = np.asarray(target_xy, dtype=float)[:2], float(tolerance)
+        self.adr = prop.world.object_xy_index(name)
+
+    def distance(self, X: np.ndarray) -> np.ndarray:
+        X = np.atleast_2d(X)
+        d = np.linalg.norm(X[:, self.adr] - self.xy, axis=-1)
+        return np.where(np.isfinite(d), d, np.inf)
+
+    def sample(self, rng) -> np.ndarray:
+        return self.prop.sample_goal_state(rng, self.name, self.xy)
+
+
+# -- the expert -----------------------------------------------------------------------
+class ControlExpert:
+    """A control expert for one environment, reused across queries."""
+
+    def __init__(self, scene: Scene, config: ControlExpertConfig, checker: Checker | None = None):
+        from ompl import util as ou
+
+        ou.setLogLevel(ou.LogLevel.LOG_NONE)
+        self.scene, self.config = scene, config
+        self.checker = checker
+        self.prop = make_propagator(scene, config, checker)
+        self.extent = scene.space.max_extent
+        self.tolerance = config.goal_tolerance * self.extent
+
+    def goal_kind(self) -> str:
+        kind = self.config.goal or self.scene.meta.get("physics", {}).get("goal", "") or "robot"
+        if kind != "robot" and not kind.startswith("object:"):
+            raise UserError(f"control expert: goal must be 'robot' or 'object:NAME', got {kind!r}")
+        if kind.startswith("object:") and self.config.model != "physics":
+            raise UserError(f"control expert: object goals need the physics model, not {self.config.model!r}")
+        return kind
+
+    def make_goal(self, goal):
+        kind = self.goal_kind()
+        g = np.asarray(goal, dtype=float)
+        if kind == "robot":
+            gs = g if len(g) == self.prop.state_dim and len(g) != self.scene.space.dim else self.prop.state_from_config(g)
+            return PoseGoal(self.prop, gs, self.tolerance)
+        return ObjectGoal(self.prop, kind.split(":", 1)[1], g[:2], self.tolerance)
+
+    def start_state(self, start) -> np.ndarray:
+        s = np.asarray(start, dtype=float)
+        if len(s) == self.prop.state_dim and len(s) != self.scene.space.dim:
+            return s.copy()
+        if len(s) != self.scene.space.dim:
+            raise UserError(f"start has {len(s)} values; the {self.scene.space.kind} space needs {self.scene.space.dim}")
+        if self.scene.space.kind == "SE3" and np.linalg.norm(s[3:5]) > 1e-6:
+            raise UserError("control expert: an SE3 start must be rotated about z only for planar models")
+        return self.prop.state_from_config(s)
+
+    def solve(self, start, goal, seed: int) -> ControlPlanResult:
+        cfg = self.config
+        x0 = self.start_state(start)
+        goal_obj = self.make_goal(goal)
+        c0 = self._checks()
+        t0 = time.perf_counter()
+        if not self.prop.valid(x0[None])[0] or not getattr(self.prop, "start_ok", lambda x: True)(x0):
+            return ControlPlanResult(None, False, math.inf, time.perf_counter() - t0, "invalid_start",
+                                     self._checks() - c0)
+        if cfg.planner in OWN_CONTROL:
+            sol = self._solve_own(x0, goal_obj, seed)
+        else:
+            sol = self._solve_ompl(x0, goal_obj, seed)
+        dt = time.perf_counter() - t0
+        checks = self._checks() - c0
+        if sol is None:
+            return ControlPlanResult(None, False, math.inf, dt, "no_solution", checks)
+        states, controls, steps, iters = sol
+        gd = float(goal_obj.distance(states[-1:])[0])
+        exact = gd <= goal_obj.tolerance
+        if not np.all(np.isfinite(states)):  # never hand out NaN states
+            return ControlPlanResult(None, False, math.inf, dt, "invalid_path", checks)
+        durations = steps.astype(float) * cfg.propagation_step
+        res = ControlPlanResult(self.prop.config(states), exact, float(durations.sum()) if exact else math.inf, dt,
+                                "exact" if exact else "approximate", checks, states=states,
+                                controls=np.asarray(controls, dtype=float).reshape(-1, self.prop.control_dim),
+                                durations=durations, goal_distance=gd, iterations=iters)
+        return res
+
+    def _checks(self) -> int:
+        return int(getattr(self.prop, "checks", 0))
+
+    # -- mjxplan planners --------------------------------------------------------------
+    def _solve_own(self, x0, goal, seed):
+        cfg, rng = self.config, np.random.default_rng(seed)
+        if cfg.planner == "RRTK":
+            sol = kinotree.rrt_best_of_k(self.prop, x0, goal, rng, time_limit=cfg.time_limit,
+                                         iterations=cfg.iterations, goal_bias=cfg.goal_bias,
+                                         candidates=cfg.candidates)
+        else:
+            sel = float(cfg.params.get("selection_radius_abs", float(cfg.params.get("selection_radius", 0.02)) * self.extent))
+            prn = float(cfg.params.get("pruning_radius_abs", float(cfg.params.get("pruning_radius", 0.01)) * self.extent))
+            sol = kinotree.sst(self.prop, x0, goal, rng, time_limit=cfg.time_limit, iterations=cfg.iterations,
+                               goal_bias=cfg.goal_bias, selection_radius=sel, pruning_radius=prn,
+                               stop_on_first=bool(cfg.params.get("stop_on_first", False)))
+        return sol.states, sol.controls, sol.steps, sol.iterations
+
+    # -- OMPL planners -----------------------------------------------------------------
+    def _solve_ompl(self, x0, goal, seed):
+        from ompl import util as ou
+
+        ou.RNG.setSeed(int(seed) % (2**31 - 1) + 1)
+        setup = OmplControlSetup(self.prop, self.scene, self.config)
+        return setup.solve(x0, goal, self.config.time_limit, seed)
+
+
+class OmplControlSetup:
+    """An OMPL control SimpleSetup over a propagator (pose SE2 [+ R^k for extra entries])."""
+
+    def __init__(self, prop, scene: Scene, cfg: ControlExpertConfig):
+        from ompl import base as ob
+        from ompl import control as oc
+
+        self.prop, self.cfg = prop, cfg
+        n, m = prop.state_dim, prop.control_dim
+        se2 = ob.SE2StateSpace()
+        b = ob.RealVectorBounds(2)
+        lo, hi = prop.pose_bounds()
+        for i in range(2):
+            b.setLow(i, float(lo[i]))
+            b.setHigh(i, float(hi[i]))
+        se2.setBounds(b)
+        self.extra = n - 3
+        if self.extra:
+            rv = ob.RealVectorStateSpace(self.extra)
+            eb = ob.RealVectorBounds(self.extra)
+            elo, ehi = prop.extra_bounds()
+            for i in range(self.extra):
+                eb.setLow(i, float(elo[i]))
+                eb.setHigh(i, float(max(ehi[i], elo[i] + 1e-9)))
+            rv.setBounds(eb)
+            self.space = ob.CompoundStateSpace([se2, rv], [1.0, float(cfg.params.get("extra_weight", 0.1))])
+            self._proj = _XYProjection(self.space, prop, cfg)
+            self.space.registerDefaultProjection(self._proj)
+        else:
+            self.space = se2
+        cspace = oc.RealVectorControlSpace(self.space, m)
+        cb = ob.RealVectorBounds(m)
+        for i in range(m):
+            cb.setLow(i, float(prop.low[i]))
+            cb.setHigh(i, float(prop.high[i]))
+        cspace.setBounds(cb)
+        self.cspace = cspace
+        self.ss = oc.SimpleSetup(cspace)
+        self.si = self.ss.getSpaceInformation()
+        self.ss.setStateValidityChecker(lambda s: bool(prop.valid(self.to_array(s)[None])[0]))
+        self.ss.setStatePropagator(self._propagate)
+        self.si.setPropagationStepSize(prop.settings.step)
+        self.si.setMinMaxControlDuration(prop.settings.min_duration, prop.settings.max_duration)
+
+    # state conversion (pose first, then extra entries)
+    def to_array(self, s) -> np.ndarray:
+        if self.extra:
+            p, e = s[0], s[1]
+            return np.array([p.getX(), p.getY(), p.getYaw()] + [e[i] for i in range(self.extra)])
+        return np.array([s.getX(), s.getY(), s.getYaw()])
+
+    def from_array(self, x, s) -> None:
+        p = s[0] if self.extra else s
+        p.setX(float(x[0]))
+        p.setY(float(x[1]))
+        p.setYaw(float(x[2]))
+        if self.extra:
+            e = s[1]
+            for i in range(self.extra):
+                e[i] = float(x[3 + i])
+
+    def _propagate(self, start, control, duration, result):
+        x = self.to_array(start)
+        u = np.array([control[i] for i in range(self.prop.control_dim)])
+        nxt, _ = self.prop.step(x[None], u[None], check_end=False)
+        self.from_array(nxt[0], result)
+
+    def solve(self, x0, goal, time_limit: float, seed: int = 0):
+        from ompl import control as oc
+
+        cfg = self.cfg
+        st = self.space.allocState()
+        self.from_array(x0, st)
+        self.ss.setStartState(st)
+        rng = np.random.default_rng(seed)  # goal samples
+        g = _make_ompl_goal(self, goal, rng)
+        self.ss.setGoal(g)
+        if cfg.planner.startswith("Syclop"):
+            self._decomp = _grid_decomposition(self, int(cfg.params.get("grid", 8)))
+            planner = getattr(oc, cfg.planner)(self.si, self._decomp)
+        else:
+            planner = getattr(oc, cfg.planner)(self.si)
+        if cfg.planner == "RRT":
+            planner.setGoalBias(cfg.goal_bias)
+        self.ss.setPlanner(planner)
+        self.ss.solve(time_limit)
+        if not self.ss.haveSolutionPath():
+            return None
+        path = self.ss.getSolutionPath()
+        states = np.array([self.to_array(s) for s in path.getStates()])
+        nc = path.getControlCount()
+        controls = np.array([[path.getControl(i)[j] for j in range(self.prop.control_dim)] for i in range(nc)])
+        steps = np.rint(np.array([path.getControlDuration(i) for i in range(nc)]) / self.prop.settings.step)
+        return states, controls.reshape(nc, self.prop.control_dim), steps.astype(np.int64), 0
+
+
+def _make_ompl_goal(setup: OmplControlSetup, goal, rng):
+    from ompl import base as ob
+
+    class Goal(ob.GoalSampleableRegion):
+        def __init__(self, si):
+            super().__init__(si)
+            self.setThreshold(goal.tolerance)
+
+        def distanceGoal(self, s):
+            return float(goal.distance(setup.to_array(s)[None])[0])
+
+        def sampleGoal(self, s):
+            setup.from_array(goal.sample(rng), s)
+
+        def maxSampleCount(self):
+            return 1 << 30
+
+    g = Goal(setup.si)
+    setup._goal = g  # keep the Python object alive as long as OMPL holds it
+    return g
+
+
+def _XYProjection(space, prop, cfg):
+    from ompl import base as ob
+
+    class XYProjection(ob.ProjectionEvaluator):
+        """Projection of a compound state onto the robot's x, y (KPIECE1, EST)."""
+
+        def __init__(self, sp):
+            super().__init__(sp)
+            lo, hi = prop.pose_bounds()
+            cell = float(np.max(np.subtract(hi, lo))) / 20.0
+            self.setCellSizes(0, cell)
+            self.setCellSizes(1, cell)
+
+        def getDimension(self):
+            return 2
+
+        def defaultCellSizes(self):
+            pass
+
+        def project(self, s, out):
+            out[0] = s[0].getX()
+            out[1] = s[0].getY()
+
+    return XYProjection(space)
+
+
+def _grid_decomposition(setup: OmplControlSetup, cells: int):
+    from ompl import base as ob
+    from ompl import control as oc
+
+    lo, hi = setup.prop.pose_bounds()
+    b = ob.RealVectorBounds(2)
+    for i in range(2):
+        b.setLow(i, float(lo[i]))
+        b.setHigh(i, float(hi[i]))
+
+    class Grid(oc.GridDecomposition):
+        def __init__(self):
+            super().__init__(cells, 2, b)
+
+        def project(self, s, coord):
+            p = s[0] if setup.extra else s
+            coord[0] = p.getX()
+            coord[1] = p.getY()
+
+        def sampleFullState(self, sampler, coord, s):
+            sampler.sampleUniform(s)
+            p = s[0] if setup.extra else s
+            p.setX(coord[0])
+            p.setY(coord[1])
+
+    return Grid()
+
+
+def make_control_expert(scene_or_checker, config: ControlExpertConfig) -> ControlExpert:
+    """A control expert on a Scene or on a validity.Checker (whose scene and margin it uses)."""
+    if isinstance(scene_or_checker, Checker):
+        checker = scene_or_checker
+        if config.margin != checker.margin:
+            config = replace(config, margin=checker.margin)
+        return ControlExpert(checker.scene, config, checker if config.model != "physics" else None)
+    if not isinstance(scene_or_checker, Scene):
+        raise TypeError("make_control_expert needs a Scene or a Checker")
+    return ControlExpert(scene_or_checker, config)
+
+
+# -- Kautham ------------------------------------------------------------------------
+KAUTHAM_PLANNERS = {
+    "omplcRRTcar": ("RRT", "car"),
+    "omplcSSTcar": ("SST", "car"),
+    "omplcRRTdualdrive": ("RRT", "diffdrive"),
+    "omplcSSTdualdrive": ("SST", "diffdrive"),
+}
+_IGNORED = {"Speed Factor", "Incremental (0/1)", "Duration"}
+
+
+def control_config_from_kautham(planner_meta: dict, **overrides) -> ControlExpertConfig:
+    """Map a Kautham <Planner> (name + parameters) onto a ControlExpertConfig.
+
+    `planner_meta` = {"name": "omplcRRTcar", "parameters": {"PropagationStepSize": 0.02, ...}}.
+    Kautham's MinDuration/MaxDuration count propagation steps, as here; its
+    Max Planning Time becomes the time limit; SST radii are absolute in Kautham
+    and are converted by the expert (params selection_radius_abs/pruning_radius_abs).
+    """
+    name = str(planner_meta.get("name", ""))
+    if name not in KAUTHAM_PLANNERS:
+        raise UserError(f"Kautham planner {name!r} has no control expert; valid: {', '.join(KAUTHAM_PLANNERS)}")
+    planner, model = KAUTHAM_PLANNERS[name]
+    raw = planner_meta.get("parameters", {}) or {}
+    p = {str(k).lstrip("_").strip(): v for k, v in raw.items()}
+
+    def num(key):
+        try:
+            return float(p[key])
+        except (TypeError, ValueError):
+            raise UserError(f"Kautham planner {name!r}: parameter {key!r} is not a number: {p[key]!r}") from None
+
+    kw: dict = {"planner": planner, "model": model}
+    params: dict = {}
+    if "Max Planning Time" in p:
+        kw["time_limit"] = num("Max Planning Time")
+    if "PropagationStepSize" in p:
+        kw["propagation_step"] = num("PropagationStepSize")
+    for key, dst in (("MinDuration", "min_duration"), ("MaxDuration", "max_duration")):
+        if key in p:
+            v = num(key)
+            if v != int(v):
+                raise UserError(f"Kautham planner {name!r}: {key} must be a whole number of steps, got {v}")
+            kw[dst] = int(v)
+    if "ControlBound_Tras" in p:
+        kw["speed"] = num("ControlBound_Tras")
+    if "ControlBound_Rot" in p:
+        kw["turn"] = num("ControlBound_Rot")
+    if "OnlyForward (0/1)" in p:
+        kw["forward_only"] = num("OnlyForward (0/1)") != 0
+    if "CarLength" in p:
+        kw["car_length"] = num("CarLength")
+    if "Goal Bias" in p:
+        kw["goal_bias"] = num("Goal Bias")
+    for key, dst in (("SelectionRadius", "selection_radius_abs"), ("PruningRadius", "pruning_radius_abs"),
+                     ("DualDriveRadius", "wheel_radius"), ("DualDriveDistance", "wheel_distance"),
+                     ("ControlBound", "wheel_speed")):
+        if key in p:
+            params[dst] = num(key)
+    unknown = sorted(set(p) - _IGNORED - {"Max Planning Time", "PropagationStepSize", "MinDuration", "MaxDuration",
+                                          "ControlBound_Tras", "ControlBound_Rot", "OnlyForward (0/1)", "CarLength",
+                                          "Goal Bias", "SelectionRadius", "PruningRadius", "DualDriveRadius",
+                                          "DualDriveDistance", "ControlBound"})
+    if unknown:
+        log.info("Kautham planner %s: ignoring parameters %s", name, ", ".join(unknown))
+    if "min_duration" in kw and "max_duration" not in kw:
+        kw["max_duration"] = max(kw["min_duration"], ControlExpertConfig.max_duration)
+    kw["params"] = {**params, **overrides.pop("params", {})}
+    kw.update(overrides)
+    return ControlExpertConfig(**kw)
+
+
+def control_config_for_scene(scene: Scene, **overrides) -> ControlExpertConfig:
+    """The config a scene's family suggests (`scene.meta["control"]`), with overrides on top."""
+    from dataclasses import fields as dc_fields
+
+    valid = {f.name for f in dc_fields(ControlExpertConfig)}
+    suggested = {k: v for k, v in (scene.meta.get("control") or {}).items() if k in valid}
+    params = {**suggested.pop("params", {}), **overrides.pop("params", {})}
+    kw = {**suggested, **overrides}
+    for k in ("control_low", "control_high"):
+        if k in kw:
+            kw[k] = tuple(kw[k])
+    return ControlExpertConfig(**kw, params=params)
+
+
+# -- verification ---------------------------------------------------------------------
+def _as_config(config) -> ControlExpertConfig:
+    if isinstance(config, ControlExpertConfig):
+        return config
+    if isinstance(config, dict):
+        from ..config import from_dict
+
+        return from_dict(ControlExpertConfig, config)
+    raise TypeError("verify_paths needs a ControlExpertConfig or its dict")
+
+
+def default_tolerance(scene: Scene, cfg: ControlExpertConfig, backend: str) -> float:
+    """Replays on the planner's own backend reproduce to rounding; MJX vs CPU contacts differ by cm."""
+    ext = scene.space.max_extent
+    return (0.02 if cfg.model == "physics" and backend == "mjx" else 1e-6) * ext
+
+
+def verify_paths(scene: Scene, paths, controls, durations, lengths=None, *, config, states=None,
+                 tolerance: float | None = None, backend: str | None = None) -> np.ndarray:
+    """Re-simulate stored controls and check each path reproduces: bool[P].
+
+    paths [P, T, d] configurations (padded), controls [P, T-1, m], durations [P, T-1]
+    seconds (0 for padding), lengths [P] waypoints (default T), states [P, T, n]
+    optional full states (physics: objects and velocities; compared when given).
+    Every path is replayed from its first state in one batched rollout (numpy for
+    analytic models; mj_step/mujoco.rollout or one vmapped MJX call for physics). A
+    path passes when each segment's duration is a whole number of propagation
+    steps, its controls are within bounds, every propagated state is valid, and
+    every waypoint is reproduced within `tolerance` (pose distance; with states,
+    also the objects' positions).
+    """
+    cfg = _as_config(config)
+    if backend is not None:
+        cfg = replace(cfg, backend=backend)
+    paths = np.asarray(paths, dtype=float)
+    P = len(paths)
+    if P == 0:
+        return np.zeros(0, dtype=bool)
+    T = paths.shape[1]
+    lengths = np.full(P, T, dtype=np.int64) if lengths is None else np.asarray(lengths, dtype=np.int64)
+    controls = np.asarray(controls, dtype=float).reshape(P, max(T - 1, 0), -1)
+    durations = np.asarray(durations, dtype=float).reshape(P, max(T - 1, 0))
+    prop = make_propagator(scene, cfg, start_config=paths[0, 0])
+    be = getattr(prop, "backend", "cpu")
+    tol = default_tolerance(scene, cfg, be) if tolerance is None else float(tolerance)
+    step = cfg.propagation_step
+    seg = np.arange(T - 1)[None, :] < (lengths[:, None] - 1)
+    steps = np.where(seg, np.rint(durations / step), 0).astype(np.int64)
+    ok = (lengths >= 1) & (lengths <= T)
+    ok &= np.all(~seg | (np.abs(durations - steps * step) <= 1e-6 * step + 1e-9), axis=1)
+    ok &= np.all(~seg | (steps >= 1), axis=1)
+    ok &= np.all(np.isfinite(paths), axis=(1, 2))
+    if controls.shape[-1] != prop.control_dim:
+        return np.zeros(P, dtype=bool)
+    lo, hi = prop.low, prop.high
+    slack = 1e-9 * (1 + np.abs(hi - lo))
+    inside = np.all((controls >= lo - slack) & (controls <= hi + slack), axis=-1)
+    ok &= np.all(~seg | inside, axis=1)
+    ctrl = np.where(seg[..., None] & np.isfinite(controls), controls, 0.0)
+    ctrl = np.clip(ctrl, lo, hi)
+    if states is not None:
+        states = np.asarray(states, dtype=float)
+        x0 = states[:, 0]
+    else:
+        x0 = prop.state_from_config(paths[:, 0])
+    out, good = prop.rollout(x0, ctrl, steps)
+    ok &= good
+    # compare every waypoint
+    wp = np.arange(T)[None, :] < lengths[:, None]
+    with np.errstate(invalid="ignore"):
+        cfg_err = np.asarray(scene.space.distance(prop.config(out), paths))
+        err_ok = np.where(wp, cfg_err <= tol, True)
+        if states is not None and cfg.model == "physics":
+            obj = prop.world.object_positions(out) - prop.world.object_positions(states)
+            err_ok &= np.where(wp, np.all(np.linalg.norm(obj, axis=-1) <= tol, axis=-1), True)
+    ok &= np.all(err_ok, axis=1)
+    return ok
+
+
+def verify_record(record, config, **kw) -> np.ndarray:
+    """verify_paths on a dataset.EnvRecord (uses its extra `controls`, `durations`, `states`)."""
+    ex = record.extra
+    if "controls" not in ex or "durations" not in ex:
+        raise UserError(f"environment {record.index}: the shard holds no controls/durations to re-simulate")
+    return verify_paths(record.scene, record.paths, ex["controls"], ex["durations"], record.lengths,
+                        config=config, states=ex.get("states"), **kw)
