@@ -379,6 +379,10 @@ class Propagator:
             ok[idx] = self.valid_configs(self.config(x[idx]))
         return ok
 
+    def reach(self) -> float:
+        """Upper bound on the pose distance one control (max_duration steps) moves the robot."""
+        return self.model.max_rate() * self.settings.step * self.settings.max_duration
+
     def pose_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of (x, y)."""
         return np.asarray(self.space.low[:2]), np.asarray(self.space.high[:2])

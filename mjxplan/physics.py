@@ -57,7 +57,7 @@ class PhysicsWorld:
 
     def __init__(self, scene: Scene, margin: float = 0.0, *, drive: str = "unicycle", timestep: float = 0.01,
                  speed: float = 1.0, turn: float = 1.0, forward_only: bool = False, control_low=(), control_high=(),
-                 kv: float = 200.0, kv_turn: float = 50.0, force: float = 200.0, torque: float = 50.0,
+                 kv: float = 200.0, kv_turn: float = 50.0, force: float = 400.0, torque: float = 100.0,
                  robot_mass: float = 10.0, solver_iterations: int = 20, penetration_tolerance: float = PENETRATION):
         if scene.robot.mobile != "SE2" or scene.robot.mjcf is not None or not scene.robot.geoms:
             raise UserError(f"physics scene {scene.name!r}: the robot must be an SE2 mobile base made of geoms")
@@ -282,6 +282,12 @@ class PhysicsPropagator(Propagator):
 
     def pose_bounds(self):
         return np.asarray(self.space.low[:2]), np.asarray(self.space.high[:2])
+
+    def reach(self):
+        lo, hi = self.low, self.high
+        lin = np.max(np.abs([lo[:-1], hi[:-1]]), axis=0)
+        rate = float(np.linalg.norm(lin)) + 0.5 * float(max(abs(lo[-1]), abs(hi[-1])))
+        return rate * self.settings.step * self.settings.max_duration
 
     def extra_bounds(self):
         n = self.state_dim - 3
@@ -573,9 +579,13 @@ def mjx_core(world: PhysicsWorld, substeps: int):
 
 
 def _stack_fields(fields):
+    """Stack per-environment checker fields, padded to a power of two (at least 2) environments,
+    so one scene and a family's scenes share the compiled function's shapes."""
     import jax
     import jax.numpy as jnp
 
+    n = max(2, 1 << max(0, int(math.ceil(math.log2(len(fields))))))
+    fields = list(fields) + [fields[-1]] * (n - len(fields))
     return jax.tree.map(lambda *a: jnp.asarray(np.stack(a)), *fields)
 
 

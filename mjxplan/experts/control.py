@@ -86,7 +86,8 @@ class ControlExpertConfig:
     resolution: float = _p(0.005, "validity checking resolution along propagated segments, fraction of the extent")
     margin: float = _p(0.0, "robot inflation for validity checks (m)")
     backend: str = _p("auto", "propagation backend for physics: cpu, rollout (mujoco.rollout), mjx or auto")
-    params: dict = field(default_factory=dict, metadata={"help": "extra parameters: SST selection_radius/pruning_radius (fractions of the extent), "
+    params: dict = field(default_factory=dict, metadata={"help": "extra parameters: SST selection_radius/pruning_radius "
+                                                             "(absolute; default 0.2/0.1 of one control's reach), "
                           "Syclop grid, diffdrive wheel_radius/wheel_distance/wheel_speed, physics settings"})
 
     def __post_init__(self):
@@ -146,12 +147,33 @@ def settings_from_config(cfg: ControlExpertConfig):
 
 
 def _small_batch_validity(checker: Checker):
-    """Checker.valid for batches, valid_one for the 1-2 states of an OMPL callback."""
+    """Checker validity for a propagator: per-state C calls or the multi-copy batch, whichever is faster.
+
+    OMPL callbacks check 1-2 states; batched candidates check hundreds. The
+    multi-copy batch wins on scenes of few simple shapes, the per-state loop on
+    mesh-heavy ones (a Kautham table among walls), so the first large batch
+    times both once and keeps the faster.
+    """
+    choice = {}
+
+    def loop(q):
+        return np.array([checker.valid_one(x) for x in q], dtype=bool)
+
     def valid(q):
         q = np.atleast_2d(q)
         if len(q) <= 4:
-            return np.array([checker.valid_one(x) for x in q], dtype=bool)
-        return checker.valid(q)
+            return loop(q)
+        if "fn" not in choice:
+            t0 = time.perf_counter()
+            out = loop(q)
+            t1 = time.perf_counter()
+            checker.valid(q[:1])  # compile the multi-copy model outside the timing
+            t2 = time.perf_counter()
+            checker.valid(q)
+            t3 = time.perf_counter()
+            choice["fn"] = loop if (t1 - t0) <= (t3 - t2) else checker.valid
+            return out
+        return choice["fn"](q)
     return valid
 
 
@@ -297,8 +319,9 @@ class ControlExpert:
                                          iterations=cfg.iterations, goal_bias=cfg.goal_bias,
                                          candidates=cfg.candidates)
         else:
-            sel = float(cfg.params.get("selection_radius_abs", float(cfg.params.get("selection_radius", 0.02)) * self.extent))
-            prn = float(cfg.params.get("pruning_radius_abs", float(cfg.params.get("pruning_radius", 0.01)) * self.extent))
+            reach = self.prop.reach()  # the longest motion of one control
+            sel = float(cfg.params.get("selection_radius", 0.2 * reach))
+            prn = float(cfg.params.get("pruning_radius", 0.1 * reach))
             sol = kinotree.sst(self.prop, x0, goal, rng, time_limit=cfg.time_limit, iterations=cfg.iterations,
                                goal_bias=cfg.goal_bias, selection_radius=sel, pruning_radius=prn,
                                stop_on_first=bool(cfg.params.get("stop_on_first", False)))
@@ -512,8 +535,7 @@ def control_config_from_kautham(planner_meta: dict, **overrides) -> ControlExper
 
     `planner_meta` = {"name": "omplcRRTcar", "parameters": {"PropagationStepSize": 0.02, ...}}.
     Kautham's MinDuration/MaxDuration count propagation steps, as here; its
-    Max Planning Time becomes the time limit; SST radii are absolute in Kautham
-    and are converted by the expert (params selection_radius_abs/pruning_radius_abs).
+    Max Planning Time becomes the time limit; SST radii are absolute, as here.
     """
     name = str(planner_meta.get("name", ""))
     if name not in KAUTHAM_PLANNERS:
@@ -550,7 +572,7 @@ def control_config_from_kautham(planner_meta: dict, **overrides) -> ControlExper
         kw["car_length"] = num("CarLength")
     if "Goal Bias" in p:
         kw["goal_bias"] = num("Goal Bias")
-    for key, dst in (("SelectionRadius", "selection_radius_abs"), ("PruningRadius", "pruning_radius_abs"),
+    for key, dst in (("SelectionRadius", "selection_radius"), ("PruningRadius", "pruning_radius"),
                      ("DualDriveRadius", "wheel_radius"), ("DualDriveDistance", "wheel_distance"),
                      ("ControlBound", "wheel_speed")):
         if key in p:
