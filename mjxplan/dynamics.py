@@ -275,11 +275,11 @@ class PoseMap:
             raise UserError(f"scene {scene.name!r}: planar robot models need an SE2, planar SE3 or R2 space, "
                             f"got {self.kind} of dimension {self.dim}")
         self.z = 0.0
-        self.base = np.array([0.0, 0.0, 0.0, 1.0])  # xyzw tilt of the start, yaw removed
-        if self.kind == "SE3":
-            q = np.asarray(start_config if start_config is not None else
-                           (scene.query.start if scene.query else [0, 0, 0, 0, 0, 0, 1]), dtype=float)
-            self.z = float(q[2])
+        if self.kind == "SE3":  # the start's height, else the middle of the z bounds
+            if start_config is not None or scene.query is not None:
+                self.z = float(np.asarray(start_config if start_config is not None else scene.query.start)[2])
+            else:
+                self.z = 0.5 * (scene.space.low[2] + scene.space.high[2])
 
     def to_config(self, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)

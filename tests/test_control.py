@@ -8,8 +8,8 @@ from mjxplan.dataset import pad_paths, read_shard, write_shard
 from mjxplan.errors import UserError
 from mjxplan.experts import kinotree
 from mjxplan.experts.control import (ControlExpertConfig, PoseGoal, control_config_for_scene,
-                                     control_config_from_kautham, control_planner_names, make_control_expert,
-                                     verify_paths, verify_record)
+                                     control_config_from_kautham, control_extras, control_planner_names,
+                                     make_control_expert, verify_paths, verify_record)
 from mjxplan.scene import Obstacle, Robot, Scene, box
 from mjxplan.scenes import dynamic_families  # noqa: F401  (registers the families)
 from mjxplan.scenes import make_family
@@ -86,18 +86,29 @@ def test_car_family_forward_only_and_dataset_roundtrip(tmp_path):
     for r in results:
         assert np.all(r.controls[:, 0] >= 0.0)  # forward only
     paths, lengths = pad_paths([r.path for r in results], 3)
-    T = paths.shape[1]
-    controls = np.zeros((len(results), T - 1, 2))
-    durations = np.zeros((len(results), T - 1))
-    for i, r in enumerate(results):
-        controls[i, : len(r.controls)] = r.controls
-        durations[i, : len(r.durations)] = r.durations
-    write_shard(tmp_path / "env.npz", sc, [r.path for r in results], [{} for _ in results],
-                controls=controls, durations=durations)
+    extras = control_extras(results)
+    controls, durations = extras["controls"], extras["durations"]
+    assert controls.shape[:2] == durations.shape == (len(results), paths.shape[1] - 1)
+    write_shard(tmp_path / "env.npz", sc, [r.path for r in results], [{} for _ in results], **extras)
     rec = read_shard(tmp_path / "env.npz", 0)
     assert verify_record(rec, cfg).all()
     durations[0, 0] += 0.5 * cfg.propagation_step  # not a whole number of steps
     assert not verify_paths(sc, paths, controls, durations, lengths, config=cfg)[0]
+
+
+def test_planar_models_in_a_pinned_se3_space():
+    """Kautham problems may pin Z and turn about z only: the car plans in x, y, yaw, paths are SE3."""
+    robot = Robot("r", geoms=(box((0.2, 0.1, 0.1)),), mobile="SE3")
+    pillar = Obstacle("pillar", (box((0.3, 0.3, 0.3)),), pos=(2.5, 2.5, 0.5))
+    sc = Scene("se3", robot, (pillar,), Space("SE3", (0.0, 0.0, 0.5), (5.0, 5.0, 0.5)), (0, 0, 0), (5, 5, 1))
+    cfg = ControlExpertConfig(planner="RRT", model="car", time_limit=5.0, goal_tolerance=0.05, car_length=0.3,
+                              goal_bias=0.2)
+    goal = [3.8, 3.6, 0.5, 0.0, 0.0, np.sin(0.6), np.cos(0.6)]
+    res = make_control_expert(sc, cfg).solve([1.0, 1.0, 0.5, 0.0, 0.0, 0.0, 1.0], goal, seed=0)
+    assert res.solved and res.path.shape[1] == 7 and res.states.shape[1] == 3
+    assert np.allclose(res.path[:, 2], 0.5) and np.allclose(np.linalg.norm(res.path[:, 3:], axis=1), 1.0)
+    assert np.allclose(res.path[:, 3:5], 0.0)
+    assert verify_paths(sc, res.path[None], res.controls[None], res.durations[None], config=cfg).all()
 
 
 def test_bad_input():

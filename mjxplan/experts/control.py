@@ -275,8 +275,11 @@ class ControlExpert:
             return s.copy()
         if len(s) != self.scene.space.dim:
             raise UserError(f"start has {len(s)} values; the {self.scene.space.kind} space needs {self.scene.space.dim}")
-        if self.scene.space.kind == "SE3" and np.linalg.norm(s[3:5]) > 1e-6:
-            raise UserError("control expert: an SE3 start must be rotated about z only for planar models")
+        if self.scene.space.kind == "SE3":
+            if np.linalg.norm(s[3:5]) > 1e-6:
+                raise UserError("control expert: an SE3 start must be rotated about z only for planar models")
+            if hasattr(self.prop, "poses"):
+                self.prop.poses.z = float(s[2])  # planar motion at the start's height
         return self.prop.state_from_config(s)
 
     def solve(self, start, goal, seed: int) -> ControlPlanResult:
@@ -421,15 +424,27 @@ class OmplControlSetup:
         if cfg.planner == "RRT":
             planner.setGoalBias(cfg.goal_bias)
         self.ss.setPlanner(planner)
-        self.ss.solve(time_limit)
-        if not self.ss.haveSolutionPath():
-            return None
-        path = self.ss.getSolutionPath()
-        states = np.array([self.to_array(s) for s in path.getStates()])
-        nc = path.getControlCount()
-        controls = np.array([[path.getControl(i)[j] for j in range(self.prop.control_dim)] for i in range(nc)])
-        steps = np.rint(np.array([path.getControlDuration(i) for i in range(nc)]) / self.prop.settings.step)
-        return states, controls.reshape(nc, self.prop.control_dim), steps.astype(np.int64), 0
+        del planner
+        try:
+            self.ss.solve(time_limit)
+            if not self.ss.haveSolutionPath():
+                return None
+            path = self.ss.getSolutionPath()
+            states = np.array([self.to_array(s) for s in path.getStates()])
+            nc = path.getControlCount()
+            controls = np.array([[path.getControl(i)[j] for j in range(self.prop.control_dim)] for i in range(nc)])
+            steps = np.rint(np.array([path.getControlDuration(i) for i in range(nc)]) / self.prop.settings.step)
+            del path
+            return states, controls.reshape(nc, self.prop.control_dim), steps.astype(np.int64), 0
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Drop the SimpleSetup: OMPL holds our Python callbacks, which hold this object, a cycle
+        Python's collector cannot see; without this every query's tree would stay in memory."""
+        for name in ("ss", "si", "_goal", "_proj", "_decomp", "space", "cspace"):
+            if hasattr(self, name):
+                setattr(self, name, None)
 
 
 def _make_ompl_goal(setup: OmplControlSetup, goal, rng):
@@ -690,3 +705,26 @@ def verify_record(record, config, **kw) -> np.ndarray:
         raise UserError(f"environment {record.index}: the shard holds no controls/durations to re-simulate")
     return verify_paths(record.scene, record.paths, ex["controls"], ex["durations"], record.lengths,
                         config=config, states=ex.get("states"), **kw)
+
+
+def control_extras(results: list[ControlPlanResult]) -> dict[str, np.ndarray]:
+    """Shard arrays for solved control paths, aligned with dataset.pad_paths of their `path`s.
+
+    Returns {"controls": [P, T-1, m] (zero padded), "durations": [P, T-1] (0 = padding),
+    "states": [P, T, n] (last state repeated)}: pass them to
+    `dataset.write_shard(path, scene, [r.path for r in results], meta, **control_extras(results))`.
+    """
+    if not results:
+        return {}
+    T = max(len(r.path) for r in results)
+    m = results[0].controls.shape[1]
+    n = results[0].states.shape[1]
+    controls = np.zeros((len(results), max(T - 1, 0), m))
+    durations = np.zeros((len(results), max(T - 1, 0)))
+    states = np.zeros((len(results), T, n))
+    for i, r in enumerate(results):
+        k = len(r.durations)
+        controls[i, :k], durations[i, :k] = r.controls, r.durations
+        states[i, : k + 1] = r.states
+        states[i, k + 1:] = r.states[-1]
+    return {"controls": controls, "durations": durations, "states": states}
