@@ -357,7 +357,8 @@ class Propagator:
         """A model state at configuration q (extra entries zero unless given)."""
         pose = self.poses.from_config(np.asarray(q, dtype=float))
         n_extra = self.state_dim - 3
-        ex = np.zeros(pose.shape[:-1] + (n_extra,)) if extra is None else np.broadcast_to(extra, pose.shape[:-1] + (n_extra,))
+        shape = pose.shape[:-1] + (n_extra,)
+        ex = np.zeros(shape) if extra is None else np.broadcast_to(extra, shape)
         return np.concatenate([pose, ex], axis=-1)
 
     def finite_and_limited(self, x: np.ndarray) -> np.ndarray:
@@ -396,7 +397,8 @@ class Propagator:
         pose = np.concatenate([rng.uniform(lo, hi, (n, 2)), rng.uniform(-np.pi, np.pi, (n, 1))], axis=1)
         if self.state_dim == 3:
             return pose
-        return np.concatenate([pose, rng.uniform(self.model.extra_low, self.model.extra_high, (n, self.state_dim - 3))], 1)
+        extra = rng.uniform(self.model.extra_low, self.model.extra_high, (n, self.state_dim - 3))
+        return np.concatenate([pose, extra], axis=1)
 
     def distance(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """SE2 distance of the poses (OMPL's weights) plus |extra| differences weighted by 0.5."""
