@@ -13,7 +13,16 @@ cleaning robot's differential drive: forward speed along the robot's heading
 through a site transmission, a lateral velocity servo held at zero for
 no-slip, and a yaw-rate servo; controls (v, omega)) or `drive="holonomic"`
 (world-frame vx, vy and yaw rate; controls (vx, vy, omega)). Actuator forces
-are limited, so a heavy object slows the robot down.
+are limited, so a heavy object slows the robot down; the default limits sit
+above what free motion within the control bounds needs, because MJX and
+MuJoCo's C integrator (implicitfast) treat a saturated velocity servo
+differently (1 cm in a second of turning when saturated, 1e-7 when not).
+
+CPU vs MJX: without contact the two agree to float32 rounding; with the
+robot pushing a box they drift apart by about a centimetre per second, in
+float64 too, because MJX's box-box collider yields other contact points than
+MuJoCo's C collider. Replays on the planner's own backend are exact;
+`verify` on MJX therefore uses a looser default tolerance.
 
 Collision bits: robot 1, objects 2, static 4, floor 8. Objects collide with
 everything; the robot collides with objects only (pushing is allowed). Robot

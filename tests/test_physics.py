@@ -6,7 +6,8 @@ import pytest
 
 from mjxplan.dynamics import PropagationSettings
 from mjxplan.errors import UserError
-from mjxplan.experts.control import control_config_for_scene, make_control_expert, verify_paths
+from mjxplan.dataset import EnvRecord
+from mjxplan.experts.control import control_config_for_scene, make_control_expert, verify_paths, verify_records
 from mjxplan.physics import PhysicsPropagator, PhysicsWorld, replay_family
 from mjxplan.scene import Obstacle, Robot, Scene, box
 from mjxplan.scenes import dynamic_families  # noqa: F401  (registers the families)
@@ -103,6 +104,21 @@ def test_mjx_agrees_with_cpu_and_replays_a_family_in_one_call():
     U, K = np.array([[0.4, 0.5], [0.3, -0.5], [-0.4, 0.2], [0.1, 1.0]]), np.array([10, 7, 3, 9])
     (e_mjx, n_mjx), (e_cpu, n_cpu) = mjx.propagate(starts[0], U, K), cpu.propagate(starts[0], U, K)
     assert np.array_equal(n_mjx, n_cpu) and np.abs(e_mjx[:, :3] - e_cpu[:, :3]).max() < 1e-4
+    # `verify` of a physics dataset: CPU-made paths of two environments, checked in one MJX rollout
+    cfg = control_config_for_scene(scenes[0], planner="RRTK")
+    records = []
+    for e in (0, 1):
+        idx = np.flatnonzero(env == e)
+        cpu = PhysicsPropagator(worlds[e], SETTINGS, backend="cpu")
+        st, _ = cpu.rollout(np.stack([starts[i] for i in idx]), controls[idx], steps[idx])
+        lengths = 1 + (steps[idx] > 0).sum(axis=1)
+        records.append(EnvRecord(e, scenes[e], st[:, :, :3], lengths, [{}] * len(idx),
+                                 {"controls": controls[idx], "durations": steps[idx] * SETTINGS.step, "states": st}))
+    assert all(ok.all() for ok in verify_records(records, cfg, backend="mjx"))
+    records[0].extra["controls"] = records[0].extra["controls"].copy()
+    records[0].extra["controls"][1, :, 0] = 0.1  # crawl instead of pushing: far beyond the MJX tolerance
+    res = verify_records(records, cfg, backend="mjx")
+    assert res[0].tolist() == [True, False] and res[1].all()
 
 
 def test_push_planning_reaches_the_goal_region_and_reproduces():

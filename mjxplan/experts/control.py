@@ -637,7 +637,7 @@ def default_tolerance(scene: Scene, cfg: ControlExpertConfig, backend: str) -> f
 
 
 def verify_paths(scene: Scene, paths, controls, durations, lengths=None, *, config, states=None,
-                 tolerance: float | None = None, backend: str | None = None) -> np.ndarray:
+                 tolerance: float | None = None, backend: str | None = None, _rollout=None) -> np.ndarray:
     """Re-simulate stored controls and check each path reproduces: bool[P].
 
     paths [P, T, d] configurations (padded), controls [P, T-1, m], durations [P, T-1]
@@ -684,7 +684,7 @@ def verify_paths(scene: Scene, paths, controls, durations, lengths=None, *, conf
         x0 = states[:, 0]
     else:
         x0 = prop.state_from_config(paths[:, 0])
-    out, good = prop.rollout(x0, ctrl, steps)
+    out, good = (_rollout or prop.rollout)(x0, ctrl, steps)
     ok &= good
     # compare every waypoint
     wp = np.arange(T)[None, :] < lengths[:, None]
@@ -696,6 +696,59 @@ def verify_paths(scene: Scene, paths, controls, durations, lengths=None, *, conf
             err_ok &= np.where(wp, np.all(np.linalg.norm(obj, axis=-1) <= tol, axis=-1), True)
     ok &= np.all(err_ok, axis=1)
     return ok
+
+
+def verify_records(records, config, *, tolerance: float | None = None, backend: str | None = None):
+    """verify_record over many environments -> list of bool[P_i].
+
+    For physics on the MJX backend, the paths of all environments (one family)
+    are replayed in ONE batched rollout (physics.replay_family); otherwise each
+    environment replays its own paths in one batched call.
+    """
+    records = list(records)
+    cfg = _as_config(config)
+    be = backend or cfg.backend
+    if cfg.model != "physics" or not records:
+        return [verify_record(r, cfg, tolerance=tolerance, backend=backend) for r in records]
+    if be == "auto":
+        import jax
+
+        be = "rollout" if jax.default_backend() == "cpu" else "mjx"
+    if be != "mjx":
+        return [verify_record(r, cfg, tolerance=tolerance, backend=be) for r in records]
+    from ..physics import replay_family
+
+    S = max(r.paths.shape[1] for r in records) - 1
+    x0, ctrl, steps, env, owner = [], [], [], [], []
+    settings = settings_from_config(cfg)
+    for i, r in enumerate(records):
+        ex = r.extra
+        P, T = r.paths.shape[:2]
+        c = np.zeros((P, S, ex["controls"].shape[-1]))
+        c[:, : T - 1] = ex["controls"]
+        st = np.zeros((P, S), dtype=np.int64)
+        seg = np.arange(T - 1)[None, :] < (r.lengths[:, None] - 1)
+        st[:, : T - 1] = np.where(seg, np.rint(ex["durations"] / cfg.propagation_step), 0)
+        x0.append(ex["states"][:, 0])
+        ctrl.append(c)
+        steps.append(st)
+        env += [i] * P
+    lo_hi = make_propagator(records[0].scene, replace(cfg, backend="cpu"))
+    ctrl = np.clip(np.concatenate(ctrl), lo_hi.low, lo_hi.high)
+    states, ok = replay_family([r.scene for r in records], np.array(env), np.concatenate(x0), ctrl,
+                               np.concatenate(steps), settings, margin=cfg.margin, **physics_params(cfg))
+    out, start = [], 0
+    for i, r in enumerate(records):
+        P, T = r.paths.shape[:2]
+        sl = slice(start, start + P)
+        start += P
+
+        def replayed(_x0, _c, _s, sl=sl, T=T):
+            return states[sl, :T], ok[sl]
+
+        out.append(verify_paths(r.scene, r.paths, r.extra["controls"], r.extra["durations"], r.lengths, config=cfg,
+                                states=r.extra["states"], tolerance=tolerance, backend="mjx", _rollout=replayed))
+    return out
 
 
 def verify_record(record, config, **kw) -> np.ndarray:
