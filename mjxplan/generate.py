@@ -53,6 +53,11 @@ class GenerateConfig:
     envs: int = _h(4, "number of environments (one shard each)")
     paths_per_env: int = _h(8, "expert paths per environment")
     expert: ExpertConfig = _h(ExpertConfig, "expert planner")
+    expert_kind: str = _h("auto", "geometric: OMPL geometric planners on straight motions (expert.*); control: "
+                                  "kinodynamic/physics planners on a robot model (control.*); auto: control for "
+                                  "families that carry a robot model (cleaning_robot_unicycle, car, push)")
+    control: dict = _h(dict, "control expert settings over the family's suggestion, e.g. control.planner=SST "
+                             "control.time_limit=5 (fields of mjxplan.experts.control.ControlExpertConfig)")
     seed: int = _h(0, "run seed; environment, query and planner seeds derive from it")
     workers: int = _h(0, "worker processes (0: one per core); does not change the data")
     min_distance: float = _h(0.0, "minimum start-goal distance, in the planning space's metric")
@@ -231,6 +236,8 @@ def validate(cfg: GenerateConfig) -> None:
     _positive(e.resolution, "expert.resolution")
     if getattr(e, "iterations", 0) < 0:
         raise UserError(f"config key 'expert.iterations': must be zero or more, got {e.iterations}")
+    if cfg.expert_kind not in ("auto", "geometric", "control"):
+        raise UserError(f"config key 'expert_kind': {cfg.expert_kind!r} is not one of auto, geometric, control")
     # the planner's name and parameters are checked by make_expert in the pre-flight (handler.preflight)
     if cfg.encoder != "none":
         from .codecs import get_encoder

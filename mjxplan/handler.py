@@ -91,6 +91,35 @@ def _expert_config(rcfg: dict):
     return cfglib.from_dict(ExpertConfig, rcfg["expert"], prefix="expert.")
 
 
+def make_env_expert(rcfg: dict, scene, checker):
+    """(expert, control config or None) for one environment, as the config's expert_kind says."""
+    from .experts import make_expert
+
+    kind = rcfg.get("expert_kind", "geometric")
+    if kind == "auto":
+        kind = "control" if scene.meta.get("control") else "geometric"
+    if kind == "geometric":
+        return make_expert(checker, _expert_config(rcfg)), None
+    from .experts.control import control_config_for_scene, make_control_expert
+
+    try:
+        ccfg = control_config_for_scene(scene, **dict(rcfg.get("control") or {}))
+    except TypeError as e:
+        raise UserError(f"config key 'control': {e}") from None
+    return make_control_expert(checker, ccfg), ccfg
+
+
+def _recheck(rcfg: dict, scene, checker, result, ccfg) -> bool:
+    """Dense re-check of a planner output: straight motions, or a re-simulation of its controls."""
+    path = np.asarray(result.path, dtype=np.float64)
+    if ccfg is None:
+        return bool(checker.paths_valid(path[None], [len(path)], resolution=rcfg["recheck_resolution"])[0])
+    from .experts.control import verify_paths
+
+    return bool(verify_paths(scene, path[None], result.controls[None], result.durations[None], config=ccfg,
+                             states=result.states[None])[0])
+
+
 def _path_length(space, path: np.ndarray) -> float:
     return float(np.sum(space.distance(path[:-1], path[1:]))) if len(path) > 1 else 0.0
 
@@ -101,7 +130,6 @@ def plan_environment(rcfg: dict, env: int, progress=None) -> dict:
     `progress(stored, failures)` is called after every query attempt.
     """
     from .dataset import shard_bytes
-    from .experts import make_expert
     from .queries import sample_query
     from .validity import Checker
 
@@ -109,9 +137,9 @@ def plan_environment(rcfg: dict, env: int, progress=None) -> dict:
     seed, P, retries = rcfg["seed"], rcfg["paths_per_env"], rcfg["retries"]
     scene = build_scene(rcfg, env)
     checker = Checker(scene, margin=rcfg["margin"], backend="cpu")
-    expert = make_expert(checker, _expert_config(rcfg))
-    planner = rcfg["expert"]["planner"]
-    paths, meta, plan_times = [], [], []
+    expert, ccfg = make_env_expert(rcfg, scene, checker)
+    planner = rcfg["expert"]["planner"] if ccfg is None else f"{ccfg.planner}/{ccfg.model}"
+    paths, meta, plan_times, results = [], [], [], []
     counts = dict(queries=0, solved=0, planner_failures=0, recheck_failures=0, missing=0)
     for j in range(P):
         for attempt in range(retries + 1):
@@ -124,8 +152,9 @@ def plan_environment(rcfg: dict, env: int, progress=None) -> dict:
             if ok:
                 counts["solved"] += 1
                 path = np.asarray(r.path, dtype=np.float64)
-                if checker.paths_valid(path[None], [len(path)], resolution=rcfg["recheck_resolution"])[0]:
+                if _recheck(rcfg, scene, checker, r, ccfg):
                     paths.append(path)
+                    results.append(r)
                     meta.append({"query": j, "attempt": attempt, "planner": planner, "cost": float(r.cost),
                                  "length": _path_length(scene.space, path), "states": len(path),
                                  "seed": ps, "status": r.status})
@@ -140,7 +169,14 @@ def plan_environment(rcfg: dict, env: int, progress=None) -> dict:
                 break
         else:
             counts["missing"] += 1
-    data = shard_bytes(scene, paths, meta)
+    extra = {}
+    if ccfg is not None:
+        from dataclasses import asdict
+
+        from .experts.control import control_extras
+
+        extra = {**control_extras(results), "control_config": np.array(json.dumps(asdict(ccfg), sort_keys=True))}
+    data = shard_bytes(scene, paths, meta, **extra)
     sums = {"cost_sum": math.fsum(m["cost"] for m in meta), "length_sum": math.fsum(m["length"] for m in meta),
             "states_sum": int(sum(m["states"] for m in meta))}
     timing = {"seconds": time.perf_counter() - t0, "plan_time_sum": math.fsum(plan_times),
@@ -522,7 +558,6 @@ def summary(manifest: dict) -> dict:
 def preflight(rcfg: dict):
     """Build environment 0, its checker and expert, and sample one query: bad input fails here,
     before anything is written."""
-    from .experts import make_expert
     from .queries import sample_query
     from .validity import Checker
 
@@ -531,7 +566,7 @@ def preflight(rcfg: dict):
     except ValueError as e:
         raise UserError(f"config scene: {e}") from None
     checker = Checker(scene, margin=rcfg["margin"], backend="cpu")
-    make_expert(checker, _expert_config(rcfg))
+    make_env_expert(rcfg, scene, checker)
     sample_query(checker, np.random.default_rng(_seq(rcfg["seed"], PREFLIGHT)), rcfg["min_distance"])
     return scene
 

@@ -75,7 +75,12 @@ def _check_env(ds, env: int, entry: dict, resolution: float, margin: float, back
     if n and (rec.lengths.min() < 1 or rec.lengths.max() > rec.paths.shape[1]):
         rep.problems.append(f"shard {path.name}: path lengths out of range")
         return rep
-    if n:
+    if n and "control_config" in rec.extra:  # kinodynamic/physics paths: re-simulate their controls
+        from .experts.control import verify_record
+
+        ok = verify_record(rec, json.loads(str(rec.extra["control_config"])))
+        rep.invalid = [int(j) for j in np.flatnonzero(~np.asarray(ok))]
+    elif n:
         ok = Checker(rec.scene, margin=margin, backend=backend).paths_valid(rec.paths, rec.lengths, resolution)
         rep.invalid = [int(j) for j in np.flatnonzero(~ok)]
     return rep

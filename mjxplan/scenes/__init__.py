@@ -51,7 +51,7 @@ def make_family(name: str, **params):
 
 
 def _load_builtin() -> None:
-    from . import families  # noqa: F401  (registers the built-in families)
+    from . import dynamic_families, families  # noqa: F401  (registers the built-in families)
 
     try:
         from . import kautham  # noqa: F401
