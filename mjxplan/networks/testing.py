@@ -1,0 +1,138 @@
+"""Tiny datasets in the `native` layout, for tests and benchmarks.
+
+    root = make_native(tmp, family="s2d", seen=3, unseen=2, paths=(8, 2, 4, 4))
+
+builds ROOT/dataset (manifest + shards, as `mjxplan.dataset` reads them)
+from a scene family with expert paths from the foundation's OMPL expert,
+and ROOT/native (info.json + split npz files, as `networks.data` reads
+them). The obstacle clouds are points sampled uniformly inside every box of
+every active obstacle, as MPNet sampled its 2D blocks. This is a small,
+self-contained stand-in for `mjxplan generate` + `mjxplan encode --format
+native`, so that the network code is testable on its own.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..dataset import SHARDS, atomic_write_json, pad_paths, shard_name, write_shard
+from ..experts import ExpertConfig, make_expert
+from ..scenes import make_family
+from ..validity import Checker
+
+
+def _rotate(quat_wxyz, v):
+    w, x, y, z = quat_wxyz
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return v @ R.T
+
+
+def box_cloud(scene, n: int, workspace_dim: int, rng: np.random.Generator) -> np.ndarray:
+    """n points [n, w] uniformly inside the boxes of the active obstacles (zeros when there are none)."""
+    boxes = [(ob, g) for ob in scene.active_obstacles for g in ob.geoms if g.kind == "box"]
+    out = np.zeros((n, 3))
+    if not boxes:
+        return out[:, :workspace_dim]
+    counts = np.full(len(boxes), n // len(boxes))
+    counts[: n % len(boxes)] += 1
+    rows = []
+    for (ob, g), k in zip(boxes, counts):
+        local = rng.uniform(-1, 1, (k, 3)) * np.asarray(g.size[:3])
+        local = _rotate(g.quat, local) + np.asarray(g.pos)
+        rows.append(_rotate(ob.quat, local) + np.asarray(ob.pos))
+    return np.concatenate(rows)[:, :workspace_dim]
+
+
+def expert_paths(scene, count: int, seed: int, time_limit: float = 0.5, min_distance: float = 0.0):
+    """`count` solved expert paths between random valid states of one scene."""
+    checker = Checker(scene, backend="cpu")
+    expert = make_expert(checker, ExpertConfig(time_limit=time_limit))
+    rng = np.random.default_rng(seed)
+    space, out, tries = scene.space, [], 0
+    while len(out) < count:
+        tries += 1
+        if tries > 50 * count + 100:
+            raise RuntimeError(f"scene {scene.name}: could not find {count} solvable queries")
+        a, b = space.sample(rng, 2)
+        if space.distance(a, b) < min_distance or not (checker.valid_one(a) and checker.valid_one(b)):
+            continue
+        r = expert.solve(a, b, seed=int(rng.integers(1 << 30)))
+        if r.solved:
+            out.append(r.path)
+    return out
+
+
+def _pairs(paths: list[np.ndarray], rows: list[int]):
+    env, cur, goal, nxt = [], [], [], []
+    for p, r in zip(paths, rows):
+        m = len(p) - 1
+        env.append(np.full(m, r, np.int64))
+        cur.append(p[:-1])
+        goal.append(np.repeat(p[-1:], m, 0))
+        nxt.append(p[1:])
+    cat = lambda a: np.concatenate(a).astype(np.float32)  # noqa: E731
+    return np.concatenate(env), cat(cur), cat(goal), cat(nxt)
+
+
+def write_split(path: Path, clouds, env_index, paths: list[np.ndarray], path_env: list[int], path_index: list[int],
+                dim: int) -> None:
+    arr, lengths = pad_paths(paths, dim)
+    pe, pc, pg, pn = _pairs(paths, path_env)
+    np.savez(path, clouds=np.asarray(clouds, np.float32), env_index=np.asarray(env_index, np.int64), paths=arr,
+             lengths=lengths, path_env=np.asarray(path_env, np.int64), path_index=np.asarray(path_index, np.int64),
+             pair_env=pe, pair_current=pc, pair_goal=pg, pair_next=pn)
+
+
+def make_native(root, family: str = "s2d", family_params: dict | None = None, seen: int = 3, unseen: int = 2,
+                paths: tuple[int, int, int, int] = (8, 2, 4, 4), cloud_points: int = 60, seed: int = 0,
+                time_limit: float = 0.5) -> Path:
+    """Build ROOT/dataset and ROOT/native; returns ROOT/native.
+
+    `paths` = (train, val, test_seen) paths per seen environment and test
+    paths per unseen environment.
+    """
+    root = Path(root)
+    fam = make_family(family, **(family_params or {}))
+    n_train, n_val, n_seen, n_unseen = paths
+    ds_dir = root / "dataset"
+    (ds_dir / SHARDS).mkdir(parents=True, exist_ok=True)
+    shards, per_env = {}, {}
+    for e in range(seen + unseen):
+        scene = fam.sample(seed * 1000 + e)
+        count = n_train + n_val + n_seen if e < seen else n_unseen
+        ps = expert_paths(scene, count, seed * 7919 + e, time_limit)
+        digest = write_shard(ds_dir / SHARDS / shard_name(e), scene, ps, [{"planner": "RRTConnect"}] * len(ps))
+        shards[str(e)] = {"sha256": digest, "paths": len(ps)}
+        per_env[e] = (scene, ps)
+    atomic_write_json(ds_dir / "manifest.json", {"config": {"scene": {"family": family, **(family_params or {})},
+                                                           "seed": seed}, "shards": shards, "version": 1})
+    space = per_env[0][0].space
+    w = space.workspace_dim
+    rng = np.random.default_rng(seed)
+    clouds = {e: box_cloud(s, cloud_points, w, rng) for e, (s, _) in per_env.items()}
+    out = root / "native"
+    out.mkdir(parents=True, exist_ok=True)
+    layout = {"train": (range(seen), 0, n_train), "val": (range(seen), n_train, n_train + n_val),
+              "test_seen": (range(seen), n_train + n_val, n_train + n_val + n_seen),
+              "test_unseen": (range(seen, seen + unseen), 0, n_unseen)}
+    splits = {}
+    for name, (envs, lo, hi) in layout.items():
+        envs = list(envs)
+        ps, pe, pi = [], [], []
+        for row, e in enumerate(envs):
+            for j in range(lo, hi):
+                ps.append(per_env[e][1][j])
+                pe.append(row)
+                pi.append(j)
+        if not ps:
+            continue
+        write_split(out / f"{name}.npz", np.stack([clouds[e] for e in envs]), envs, ps, pe, pi, space.dim)
+        splits[name] = {"envs": envs, "paths": len(ps)}
+    info = {"format": "native", "version": 1, "space": space.to_dict(), "workspace_dim": w,
+            "cloud_points": cloud_points, "splits": splits, "dataset": str(ds_dir.resolve()), "seed": seed}
+    (out / "info.json").write_text(json.dumps(info, indent=2))
+    return out
