@@ -247,6 +247,26 @@ class Core:
 
 # -- numpy boundary -----------------------------------------------------------------------
 
+_PLANNERS: dict = {}  # (spec, checker function, config) -> (Core, batched jit, single jit)
+
+
+def _compiled(model, check_fn, config: PlannerConfig):
+    """The jitted planners, shared by every NeuralPlanner of the same model spec, family and settings.
+
+    Parameters, encodings and checker fields are arguments, so models of one
+    spec (and evaluations of several checkpoints) reuse one compilation.
+    """
+    from .. import config as cfglib
+
+    key = (json.dumps(model.spec.to_dict(), sort_keys=True), id(check_fn),
+           json.dumps(cfglib.to_dict(config), sort_keys=True))
+    if key not in _PLANNERS:
+        core = Core(model, check_fn, config)
+        batched = jax.jit(jax.vmap(core.plan_one, in_axes=(None, None, None, 0, 0, 0, 0)))
+        _PLANNERS[key] = (core, batched, jax.jit(core.plan_one))
+    return _PLANNERS[key]
+
+
 @dataclass
 class PlanBatch:
     """Results of planning a batch of queries (numpy)."""
@@ -282,10 +302,7 @@ class NeuralPlanner:
         self.model, self.scenes, self.config = model, list(scenes), config
         self.checker = BatchChecker(self.scenes, margin=config.margin)
         self.latents = model.encode(clouds)
-        self.core = Core(model, self.checker._fn, config)
-        fn = self.core.plan_one
-        self._batched = jax.jit(jax.vmap(fn, in_axes=(None, None, None, 0, 0, 0, 0)))
-        self._single = jax.jit(fn)
+        self.core, self._batched, self._single = _compiled(model, self.checker._fn, config)
         self._cpu: dict[int, object] = {}
 
     @property

@@ -136,3 +136,22 @@ def make_native(root, family: str = "s2d", family_params: dict | None = None, se
             "cloud_points": cloud_points, "splits": splits, "dataset": str(ds_dir.resolve()), "seed": seed}
     (out / "info.json").write_text(json.dumps(info, indent=2))
     return out
+
+
+def tiny_train_config(data, **kw):
+    """A TrainConfig with a network small enough for CPU tests."""
+    from .config import ModelConfig, TrainConfig
+
+    model = kw.pop("model", ModelConfig(enet_layers=(32,), latent=4, pnet_layers=(32, 16)))
+    base = dict(data=str(data), model=model, epochs=3, batch_size=8, progress=False, cae_epochs=3)
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def tiny_planner_config(**kw):
+    """PlannerConfig with short loops, for CPU tests."""
+    from .config import PlannerConfig
+
+    base = dict(steps=10, replan_steps=6, attempts=2, max_nodes=32, batch=16)
+    base.update(kw)
+    return PlannerConfig(**base)
