@@ -25,7 +25,7 @@ def register(sub) -> None:
     p.add_argument("--model", help="checkpoint directory written by `mjxplan train`")
     p.add_argument("--data", help="native directory (or dataset with a native encoding)")
     p.add_argument("--env", type=int, help="dataset environment id")
-    p.add_argument("--start", nargs="+", help="start configuration (space- or comma-separated)")
+    p.add_argument("--start", nargs="+", help="start configuration (space- or comma-separated; write --start=-1,2 when it begins with a minus)")
     p.add_argument("--goal", nargs="+", help="goal configuration")
     p.add_argument("--out", help="path JSON to write")
     p.add_argument("--taskfile", help="also write a Kautham taskfile (and its problem XML)")

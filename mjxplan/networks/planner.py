@@ -101,35 +101,42 @@ class Core:
 
     # -- bidirectional planning ----------------------------------------------------
     def bidir(self, ctx: Ctx, a, b, steps, scale, key, enabled):
-        """Plan a -> b; returns (interior nodes [2H, d] in order, count, connected, checks)."""
+        """Plan a -> b; returns (interior nodes [2H, d] in order, count, connected, checks).
+
+        Each round first tests the straight motion between the two ends (the
+        first round: a -> b itself), then, if they do not connect, moves one
+        end with PNet: one motion check per round, in one place of the code.
+        """
         H = self.half
         fwd = jnp.zeros((H, self.d), jnp.float32).at[0].set(a)
         bwd = jnp.zeros((H, self.d), jnp.float32).at[0].set(b)
-        conn, checks = self.motion(ctx, a, b, enabled)
 
         def cond(c):
-            _, _, _, nf, _, nb, step, conn, _ = c
-            return enabled & ~conn & (step < steps) & (nf < H) & (nb < H)
+            _, _, _, nf, _, nb, step, conn, _, done = c
+            return enabled & ~conn & ~done
 
         def body(c):
-            fa, fb, fwd, nf, bwd, nb, step, _, checks = c
+            fa, fb, fwd, nf, bwd, nb, step, _, checks, _ = c
+            conn, cnt = self.motion(ctx, fa, fb)
+            done = (step >= steps) | (nf >= H) | (nb >= H)
+            grow = ~conn & ~done
             front = step % 2 == 0  # the start side moves on even steps
             x, t = jnp.where(front, fa, fb), jnp.where(front, fb, fa)
             new = self.propose(ctx, x, t, jax.random.fold_in(key, step), scale)
-            fwd = fwd.at[nf].set(jnp.where(front, new, fwd[nf]))
-            bwd = bwd.at[nb].set(jnp.where(front, bwd[nb], new))
-            nf, nb = nf + front, nb + (~front)
-            fa, fb = jnp.where(front, new, fa), jnp.where(front, fb, new)
-            ok, cnt = self.motion(ctx, fa, fb)
-            return fa, fb, fwd, nf, bwd, nb, step + 1, ok, checks + cnt
+            gf, gb = grow & front, grow & ~front
+            fwd = fwd.at[jnp.minimum(nf, H - 1)].set(jnp.where(gf, new, fwd[jnp.minimum(nf, H - 1)]))
+            bwd = bwd.at[jnp.minimum(nb, H - 1)].set(jnp.where(gb, new, bwd[jnp.minimum(nb, H - 1)]))
+            fa, fb = jnp.where(gf, new, fa), jnp.where(gb, new, fb)
+            return fa, fb, fwd, nf + gf, bwd, nb + gb, step + grow, conn, checks + cnt, done
 
-        init = (a, b, fwd, jnp.int32(1), bwd, jnp.int32(1), jnp.int32(0), conn, checks)
-        _, _, fwd, nf, bwd, nb, _, conn, checks = jax.lax.while_loop(cond, body, init)
+        init = (a, b, fwd, jnp.int32(1), bwd, jnp.int32(1), jnp.int32(0), jnp.bool_(False), jnp.int32(0),
+                jnp.bool_(False))
+        _, _, fwd, nf, bwd, nb, _, conn, checks, _ = jax.lax.while_loop(cond, body, init)
         m = jnp.arange(2 * H, dtype=jnp.int32)
         fi = jnp.clip(1 + m, 0, H - 1)
         bi = jnp.clip(nb - 1 - (m - (nf - 1)), 0, H - 1)
         nodes = jnp.where((m < nf - 1)[:, None], fwd[fi], bwd[bi])
-        return nodes, nf + nb - 2, conn, checks
+        return nodes, nf + nb - 2, conn & enabled, checks
 
     # -- path operations -------------------------------------------------------------
     def _pad(self, path, L):
@@ -137,7 +144,7 @@ class Core:
         return jnp.where((i < L)[:, None], path, path[jnp.maximum(L - 1, 0)])
 
     def drop_invalid(self, ctx: Ctx, path, L, seg_ok, enabled):
-        """Remove waypoints in collision (never the start or the goal)."""
+        """Remove waypoints in collision (never the start or the goal); also returns the validity of the ends."""
         K = self.K
         i = jnp.arange(K)
         v = self.valid(ctx, path)
@@ -149,16 +156,16 @@ class Core:
         orig = jnp.zeros(K, jnp.int32).at[tgt].set(i.astype(jnp.int32), mode="drop")
         nxt = jnp.roll(orig, -1)
         ok = seg_ok[orig] & (nxt == orig + 1) & (i < newL - 1)
-        checks = jnp.where(enabled, L, 0).astype(jnp.int32)
-        return self._pad(out, newL), newL, ok, checks
+        ends = v[0] & v[L - 1]
+        return self._pad(out, newL), newL, ok, L.astype(jnp.int32), ends
 
-    def repair(self, ctx: Ctx, path, L, seg_ok, steps, scale, key):
+    def repair(self, ctx: Ctx, path, L, seg_ok, steps, scale, key, active):
         """Re-plan every bad segment with bidirectional planning; insert the nodes."""
         K, H2 = self.K, 2 * self.half
         ar = jnp.arange(H2, dtype=jnp.int32)
 
         def cond(c):
-            return c[0] < L - 1
+            return active & (c[0] < L - 1)
 
         def body(c):
             i, out, w, overflow, joined, checks = c
@@ -175,15 +182,16 @@ class Core:
                     checks + cc)
 
         init = (jnp.int32(0), jnp.zeros_like(path), jnp.int32(0), jnp.bool_(False), jnp.bool_(True), jnp.int32(0))
-        _, out, w, overflow, joined, checks = jax.lax.while_loop(cond, body, init)
+        i, out, w, overflow, joined, checks = jax.lax.while_loop(cond, body, init)
         out = out.at[w].set(path[L - 1])
-        return self._pad(out, w + 1), w + 1, overflow, joined, checks
+        out, L = jnp.where(active, out, path), jnp.where(active, w + 1, L)  # inactive: unchanged
+        return self._pad(out, L), L, overflow, joined, checks
 
-    def lvc(self, ctx: Ctx, path, L):
+    def lvc(self, ctx: Ctx, path, L, active=True):
         """Lazy vertex contraction; returns (path, L, segment ok flags [K], checks)."""
 
         def outer_cond(c):
-            return c[0] < L - 1
+            return active & (c[0] < L - 1)
 
         def outer(c):
             i, out, seg_ok, w, checks = c
@@ -204,6 +212,7 @@ class Core:
         init = (jnp.int32(0), jnp.zeros_like(path).at[0].set(path[0]), jnp.zeros(self.K, bool), jnp.int32(1),
                 jnp.int32(0))
         _, out, seg_ok, w, checks = jax.lax.while_loop(outer_cond, outer, init)
+        out, w = jnp.where(active, out, path), jnp.where(active, w, L)
         return self._pad(out, w), w, seg_ok, checks
 
     # -- one query ----------------------------------------------------------------------
@@ -213,30 +222,30 @@ class Core:
         start, goal = jnp.asarray(start, jnp.float32), jnp.asarray(goal, jnp.float32)
         ctx = Ctx(pnet, latents[env], fields, env)
         key = jax.random.fold_in(jax.random.key(cfg.seed), seed)
-        endpoints = self.valid(ctx, jnp.stack([start, goal]))
-        query_ok = jnp.all(endpoints)
         path = jnp.broadcast_to(goal, (K, self.d)).at[0].set(start)
         i = jnp.arange(K)
 
         def cond(c):
-            attempt, feasible = c[0], c[4]
+            attempt, feasible, query_ok = c[0], c[4], c[9]
             return query_ok & ~feasible & (attempt <= cfg.attempts)
 
         def body(c):
-            attempt, path, L, seg_ok, _, overflow, _, checks, first = c
+            attempt, path, L, seg_ok, _, overflow, _, checks, first, _ = c
             k = jax.random.fold_in(key, attempt)
             steps = jnp.where(attempt == 0, cfg.steps, cfg.replan_steps)
             scale = jnp.float32(cfg.step_shrink) ** attempt.astype(jnp.float32)
-            path, L, seg_ok, c1 = self.drop_invalid(ctx, path, L, seg_ok, attempt > 0)
-            path, L, ovf, joined, c2 = self.repair(ctx, path, L, seg_ok, steps, scale, k)
-            path, L, seg_ok, c3 = self.lvc(ctx, path, L)
-            feasible = jnp.all(seg_ok | (i >= L - 1))
+            # attempt 0: [start, goal] only, which checks the query's endpoints
+            path, L, seg_ok, c1, ends = self.drop_invalid(ctx, path, L, seg_ok, attempt > 0)
+            path, L, ovf, joined, c2 = self.repair(ctx, path, L, seg_ok, steps, scale, k, ends)
+            path, L, seg_ok, c3 = self.lvc(ctx, path, L, ends)
+            feasible = ends & jnp.all(seg_ok | (i >= L - 1))
             first = jnp.where(attempt == 0, joined, first)
-            return attempt + 1, path, L, seg_ok, feasible, overflow | ovf, joined, checks + c1 + c2 + c3, first
+            return (attempt + 1, path, L, seg_ok, feasible, overflow | ovf, joined, checks + c1 + c2 + c3, first,
+                    ends)
 
         init = (jnp.int32(0), path, jnp.int32(2), jnp.zeros(K, bool), jnp.bool_(False), jnp.bool_(False),
-                jnp.bool_(False), jnp.int32(2), jnp.bool_(False))
-        attempt, path, L, _, feasible, overflow, joined, checks, first = jax.lax.while_loop(cond, body, init)
+                jnp.bool_(False), jnp.int32(0), jnp.bool_(False), jnp.bool_(True))
+        attempt, path, L, _, feasible, overflow, joined, checks, first, query_ok = jax.lax.while_loop(cond, body, init)
         success = query_ok & feasible
         cause = jnp.select([success, ~query_ok, overflow, ~joined], [0, 1, 4, 2], 3)
         seg = self.space.distance(path[:-1], path[1:])
@@ -247,6 +256,7 @@ class Core:
 
 # -- numpy boundary -----------------------------------------------------------------------
 
+HOST_ONLY = ("batch", "hybrid", "expert", "verify")  # settings the jitted planner does not see
 _PLANNERS: dict = {}  # (spec, checker function, config) -> (Core, batched jit, single jit)
 
 
@@ -258,8 +268,8 @@ def _compiled(model, check_fn, config: PlannerConfig):
     """
     from .. import config as cfglib
 
-    key = (json.dumps(model.spec.to_dict(), sort_keys=True), id(check_fn),
-           json.dumps(cfglib.to_dict(config), sort_keys=True))
+    traced = {k: v for k, v in cfglib.to_dict(config).items() if k not in HOST_ONLY}
+    key = (json.dumps(model.spec.to_dict(), sort_keys=True), id(check_fn), json.dumps(traced, sort_keys=True))
     if key not in _PLANNERS:
         core = Core(model, check_fn, config)
         batched = jax.jit(jax.vmap(core.plan_one, in_axes=(None, None, None, 0, 0, 0, 0)))
@@ -325,7 +335,9 @@ class NeuralPlanner:
         starts = np.asarray(starts, np.float32).reshape(len(env), -1)
         goals = np.asarray(goals, np.float32).reshape(len(env), -1)
         seeds = np.arange(len(env), dtype=np.int32) if seeds is None else np.asarray(seeds, np.int32)
-        B = min(batch or self.config.batch, max(1, len(env)))
+        # fixed batch shapes: a power of two (at least 8) up to the configured batch, so that
+        # few distinct shapes are ever compiled
+        B = min(batch or self.config.batch, max(8, 1 << int(np.ceil(np.log2(max(1, len(env)))))))
         outs, secs = [], 0.0
         for s in range(0, len(env), B):
             sl = slice(s, s + B)
