@@ -13,7 +13,7 @@ from mjxplan.cli import main
 from mjxplan.errors import UserError
 from mjxplan.networks import load_model, plan, train
 from mjxplan.networks.hybrid import Hybrid, lvc_numpy
-from mjxplan.networks.planner import CAUSES, Ctx, NeuralPlanner
+from mjxplan.networks.planner import CAUSES, NeuralPlanner
 from mjxplan.networks.testing import make_native, tiny_planner_config, tiny_train_config
 from mjxplan.scene import Geom, Obstacle, Robot, Scene, box
 from mjxplan.spaces import Space
@@ -41,44 +41,49 @@ def setup(tmp_path_factory):
     return types.SimpleNamespace(native=native, ckpt=root / "ck", model=model, hand=hand, scenes=scenes)
 
 
-def ctx(planner, env):
-    return Ctx(planner.model.params["pnet"], planner.latents[env], planner.checker.fields, jnp.int32(env))
+def contract(planner):
+    """LVC alone, vmapped over paths: (env, path [K, d], L) -> dict."""
+    args = (planner.model.params["pnet"], planner.checker.fields, planner.latents)
+    return jax.jit(jax.vmap(lambda e, p, n: planner.core.contract(*args, e, p, n), in_axes=(0, 0, 0)))
 
 
 def test_motion_check_matches_the_cpu_checker(setup):
     p = setup.hand
-    motion = jax.jit(jax.vmap(lambda e, a, b: p.core.motion(ctx(p, e), a, b), in_axes=(None, 0, 0)))
+    K = p.core.K
     rng = np.random.default_rng(0)
     a, b = rng.uniform(-20, 20, (64, 2)), rng.uniform(-20, 20, (64, 2))
     a[0], b[0] = (-10, 0), (10, 0)  # through the block
     a[1], b[1] = (-10, 5), (10, 5)  # beside it
-    ok, count = (np.asarray(x) for x in motion(0, jnp.asarray(a, jnp.float32), jnp.asarray(b, jnp.float32)))
+    paths = np.repeat(b[:, None], K, 1)
+    paths[:, 0] = a
+    run = contract(p)
+    r = run(jnp.zeros(64, jnp.int32), jnp.asarray(paths, jnp.float32), jnp.full(64, 2, jnp.int32))
+    ok, count = np.asarray(r["seg_ok"])[:, 0], np.asarray(r["checks"])
     cpu = Checker(setup.scenes[0], backend="cpu")
     np.testing.assert_array_equal(ok, cpu.motions_valid(a, b, CFG.resolution))
     assert not ok[0] and ok[1]
     n = motion_steps(cpu.space, a, b, CFG.resolution)
     np.testing.assert_array_equal(count[ok], n[ok] + 1)  # a valid motion checks exactly OMPL's states
     assert np.all(count[~ok] <= n[~ok] + 1) and count[0] <= CFG.chunk  # strided order: found in round one
-    ok_empty, _ = motion(1, jnp.asarray(a, jnp.float32), jnp.asarray(b, jnp.float32))
-    assert np.all(np.asarray(ok_empty))
+    r = run(jnp.ones(64, jnp.int32), jnp.asarray(paths, jnp.float32), jnp.full(64, 2, jnp.int32))
+    assert np.all(np.asarray(r["seg_ok"])[:, 0])  # no block
 
 
 def test_lazy_vertex_contraction(setup):
     p = setup.hand
     K = p.core.K
-    lvc = jax.jit(lambda e, path, L: p.core.lvc(ctx(p, e), path, L))
     around = np.array([(-10, 0), (-6.5, 1.5), (-3, 3), (0, 3), (3, 3), (6.5, 1.5), (10, 0)], np.float32)
     buf = np.repeat(around[-1:], K, 0)
     buf[: len(around)] = around
-    out, L, seg_ok, _ = lvc(0, jnp.asarray(buf), jnp.int32(len(around)))
-    L = int(L)
-    np.testing.assert_allclose(np.asarray(out)[:L], [(-10, 0), (-3, 3), (3, 3), (10, 0)])  # worked out by hand
-    assert np.all(np.asarray(seg_ok)[: L - 1])
+    r = contract(p)(jnp.array([0, 1], jnp.int32), jnp.asarray(np.stack([buf, buf])), jnp.full(2, 7, jnp.int32))
+    L = int(r["length"][0])
+    out = np.asarray(r["path"][0])
+    np.testing.assert_allclose(out[:L], [(-10, 0), (-3, 3), (3, 3), (10, 0)])  # worked out by hand
+    assert np.all(np.asarray(r["seg_ok"][0])[: L - 1])
     np.testing.assert_allclose(lvc_numpy(Checker(setup.scenes[0], backend="cpu"), around.astype(float), 0.005),
-                               np.asarray(out)[:L])
-    out, L, seg_ok, _ = lvc(1, jnp.asarray(buf), jnp.int32(len(around)))  # no block: one straight segment
-    assert int(L) == 2 and bool(seg_ok[0])
-    np.testing.assert_allclose(np.asarray(out)[:2], [(-10, 0), (10, 0)])
+                               out[:L])
+    assert int(r["length"][1]) == 2 and bool(r["seg_ok"][1, 0])  # no block: one straight segment
+    np.testing.assert_allclose(np.asarray(r["path"][1])[:2], [(-10, 0), (10, 0)])
 
 
 def test_free_space_gives_the_straight_line(setup):
@@ -110,6 +115,9 @@ def test_batched_and_single_query_planners_agree(setup):
     np.testing.assert_array_equal(batch.success, [x.success[0] for x in single])
     np.testing.assert_array_equal(batch.cause, [x.cause[0] for x in single])
     np.testing.assert_array_equal(batch.checks, [x.checks[0] for x in single])
+    refill = p.plan(env, starts, goals, seeds, batch=2)  # 2 lanes: each takes a new query when done
+    np.testing.assert_array_equal(refill.checks, batch.checks)
+    np.testing.assert_array_equal(refill.cause, batch.cause)
     assert batch.success.any()
     for i in np.flatnonzero(batch.success):  # the raw output of the jitted planner, before any re-check
         np.testing.assert_allclose(batch.paths[i], single[i].paths[0], atol=1e-4)

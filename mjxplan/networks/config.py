@@ -99,7 +99,7 @@ class PlannerConfig:
     margin: float = _f(0.0, "collision margin")
     dropout: bool = _f(True, "keep PNet's dropout on while planning (MPNet's stochastic proposals)")
     seed: int = _f(0, "base seed; query i plans with fold_in(seed, query seed)")
-    batch: int = _f(1024, "queries per batched call (the last batch is padded)")
+    batch: int = _f(1024, "lanes: queries planned at once by the vmapped planner (a finished lane takes the next)")
     hybrid: bool = _f(True, "join the segments the network cannot with the expert planner")
     expert: ExpertConfig = _f(ExpertConfig(time_limit=1.0), "expert for hybrid mode")
     verify: bool = _f(True, "re-check returned paths densely with the CPU checker (float64)")

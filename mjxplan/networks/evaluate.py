@@ -77,7 +77,7 @@ def evaluate_model(model, planner: NeuralPlanner, q: Queries, config: EvalConfig
     pc, space = config.planner, model.space
     n = len(q)
     B = min(pc.batch, n)
-    planner.plan(q.env[:B], q.starts[:B], q.goals[:B], q.index[:B].astype(np.int32))  # compile
+    compile_s = planner.warmup(n)
     r = planner.plan(q.env, q.starts, q.goals, q.index.astype(np.int32))
     t_verify = time.perf_counter()
     if pc.verify:
@@ -124,7 +124,7 @@ def evaluate_model(model, planner: NeuralPlanner, q: Queries, config: EvalConfig
                    "cost_ratio": _stats(ratio), "checks": _stats(r.checks), "attempts": _stats(r.attempts),
                    "failures": causes,
                    "batched": {"seconds": r.seconds, "queries_per_second": n / r.seconds if r.seconds else None,
-                               "batch": B, "verify_seconds": t_verify},
+                               "batch": B, "verify_seconds": t_verify, "compile_seconds": compile_s},
                    "latency": {"queries": k, **{key: v for key, v in _stats(lat).items() if key != "count"}},
                    "per_query_success": neural_ok.astype(int).tolist(),
                    "per_query_cost_ratio": [None if not np.isfinite(x) else float(x) for x in ratio]},
