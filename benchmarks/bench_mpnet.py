@@ -157,6 +157,8 @@ def bench_planning(a) -> dict:
             success = float(r.success.mean())
             out["causes"] = r.causes()
             out["checks_mean"] = float(r.checks.mean())
+            out["steps_mean"] = float(r.steps.mean())
+            out["steps_max"] = int(r.steps.max())
         out["batched"] = rates
         out["neural_success_rate"] = success
         if rates:

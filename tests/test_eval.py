@@ -62,13 +62,18 @@ def test_evaluate_two_models_on_the_same_queries(setup, tmp_path):
     assert "a" in text and "100.0%" in text
 
 
-def test_same_model_twice_gives_the_same_success(setup):
+def test_same_model_twice_and_both_drivers_give_the_same_results(setup):
     native, a, _ = setup
     cfg = EvalConfig(planner=tiny_planner_config(hybrid=False), latency_queries=0, examples=0, max_queries=3)
     r = evaluate([a, a], native, "seen", cfg, progress=False)
     m1, m2 = r["models"]["a"], r["models"]["a#2"]
     assert r["queries"] == 3 and m1["hybrid"] is None
     assert m1["neural"]["per_query_success"] == m2["neural"]["per_query_success"]  # same queries, same seeds
+    seq = EvalConfig(planner=tiny_planner_config(hybrid=False, driver="map"), latency_queries=0, examples=0,
+                     max_queries=3)
+    m3 = evaluate([a], native, "seen", seq, progress=False)["models"]["a"]
+    assert m3["neural"]["per_query_success"] == m1["neural"]["per_query_success"]
+    assert m3["neural"]["checks"] == m1["neural"]["checks"] and m3["neural"]["steps"] == m1["neural"]["steps"]
 
 
 def test_cli_eval(setup, tmp_path, capsys):

@@ -33,10 +33,13 @@ class ModelConfig:
     prelu_init: float = _f(0.25, "initial negative slope of PReLU (PyTorch's default)")
     dropout: float = _f(0.5, "PNet dropout after each hidden layer but the last (kept on while planning)")
     yaw: str = _f("sincos", "SE2 yaw encoding: 'sincos' (2 values) or 'angle' (yaw/pi)")
+    init: str = _f("torch", "weight initialisation: 'torch' (PyTorch's nn.Linear, MPNet's) or 'lecun' (Flax's)")
 
     def __post_init__(self):
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation {self.activation!r}; valid: {', '.join(ACTIVATIONS)}")
+        if self.init not in ("torch", "lecun"):
+            raise ValueError(f"init {self.init!r}; valid: torch, lecun")
         if self.yaw not in ("sincos", "angle"):
             raise ValueError(f"yaw {self.yaw!r}; valid: sincos, angle")
         if not 0.0 <= self.dropout < 1.0:
@@ -99,6 +102,8 @@ class PlannerConfig:
     margin: float = _f(0.0, "collision margin")
     dropout: bool = _f(True, "keep PNet's dropout on while planning (MPNet's stochastic proposals)")
     seed: int = _f(0, "base seed; query i plans with fold_in(seed, query seed)")
+    driver: str = _f("auto", "batch driver: 'vmap' (lanes in parallel, for accelerators), 'map' (queries one "
+                             "after the other in one jitted loop, fastest on a CPU), 'auto' (map on CPU, else vmap)")
     batch: int = _f(1024, "lanes: queries planned at once by the vmapped planner (a finished lane takes the next)")
     hybrid: bool = _f(True, "join the segments the network cannot with the expert planner")
     expert: ExpertConfig = _f(ExpertConfig(time_limit=1.0), "expert for hybrid mode")
@@ -112,6 +117,8 @@ class PlannerConfig:
             raise ValueError(f"attempts must be >= 0, got {self.attempts}")
         if not 0 < self.step_shrink <= 1:
             raise ValueError(f"step_shrink must be in (0, 1], got {self.step_shrink}")
+        if self.driver not in ("auto", "vmap", "map"):
+            raise ValueError(f"driver {self.driver!r}; valid: auto, vmap, map")
         if self.max_nodes and self.max_nodes < 4:
             raise ValueError(f"max_nodes must be 0 or >= 4, got {self.max_nodes}")
 

@@ -81,6 +81,7 @@ class Lane(NamedTuple):
     li: jax.Array  # LVC: from waypoint li, trying lj
     lj: jax.Array
     checks: jax.Array
+    iters: jax.Array  # steps taken (collision-check rounds)
     overflow: jax.Array
     joined: jax.Array  # every re-planned segment of this attempt connected
     cause: jax.Array
@@ -185,7 +186,7 @@ class Core:
                     out=zeros, w=i32(0), out_ok=jnp.zeros(K, bool), node_ok=jnp.zeros(K, bool), dc=i32(0),
                     ma=start, mb=goal, mn=i32(1), mr=i32(0), mok=jnp.bool_(True), ri=i32(0), fa=start, fb=goal,
                     fwd=jnp.zeros((H, d), jnp.float32), nf=i32(1), bwd=jnp.zeros((H, d), jnp.float32), nb=i32(1),
-                    bstep=i32(0), li=i32(0), lj=i32(0), checks=i32(0), overflow=f, joined=jnp.bool_(True),
+                    bstep=i32(0), li=i32(0), lj=i32(0), checks=i32(0), iters=i32(0), overflow=f, joined=jnp.bool_(True),
                     cause=i32(0))
 
     def step(self, pnet, fields, s: Lane) -> Lane:
@@ -204,7 +205,7 @@ class Core:
         checks = s.checks + jnp.where(s.phase != DONE, jnp.sum(inside, dtype=jnp.int32), 0)
         mok = s.mok & jnp.all(raw | ~inside)
         mdone = ~mok | (s.mr + 1 >= rounds)
-        s = s._replace(checks=checks, mok=mok, mr=s.mr + 1)
+        s = s._replace(checks=checks, mok=mok, mr=s.mr + 1, iters=s.iters + (s.phase != DONE))
 
         def on_drop(s):
             node_ok = s.node_ok.at[jnp.where(di < s.L, di, K)].set(raw, mode="drop")
@@ -259,13 +260,24 @@ class Core:
         i = jnp.arange(self.K)
         seg = self.space.distance(s.path[:-1], s.path[1:])
         return {"path": s.path, "length": s.L, "success": s.cause == 0, "cause": s.cause, "checks": s.checks,
-                "attempts": s.attempt, "cost": jnp.sum(jnp.where(i[:-1] < s.L - 1, seg, 0.0))}
+                "attempts": s.attempt, "steps": s.iters, "cost": jnp.sum(jnp.where(i[:-1] < s.L - 1, seg, 0.0))}
 
-    def plan_one(self, pnet, fields, latents, env, start, goal, seed) -> dict:
+    def plan_one(self, pnet, fields, latents, env, start, goal, seed, live=True) -> dict:
         """Plan one query to the end (the un-vmapped driver)."""
-        s = self.init(latents, 0, True, env, start, goal, seed)
+        s = self.init(latents, 0, live, env, start, goal, seed)
         s = jax.lax.while_loop(lambda s: s.phase != DONE, lambda s: self.step(pnet, fields, s), s)
         return self.result(s)
+
+    def plan_seq(self, pnet, fields, latents, env, start, goal, seed, valid) -> dict:
+        """Plan N queries one after the other inside one jitted loop (no vmap).
+
+        On a CPU this beats the vmapped driver: each query skips the work it
+        does not need (e.g. PNet when no step is due), which `vmap` cannot.
+        """
+        def one(q):
+            return self.plan_one(pnet, fields, latents, *q)
+
+        return jax.lax.map(one, (env, start, goal, seed, valid))
 
     def plan_many(self, pnet, fields, latents, env, start, goal, seed, valid, lanes: int) -> dict:
         """Plan the `valid` ones of N queries on `lanes` vmapped lanes; a finished lane takes the next query."""

@@ -121,7 +121,7 @@ def evaluate_model(model, planner: NeuralPlanner, q: Queries, config: EvalConfig
     metrics = {
         "checkpoint": str(model.path), "step": model.step,
         "neural": {"success_rate": float(neural_ok.mean()), "successes": int(neural_ok.sum()),
-                   "cost_ratio": _stats(ratio), "checks": _stats(r.checks), "attempts": _stats(r.attempts),
+                   "cost_ratio": _stats(ratio), "checks": _stats(r.checks), "attempts": _stats(r.attempts), "steps": _stats(r.steps),
                    "failures": causes,
                    "batched": {"seconds": r.seconds, "queries_per_second": n / r.seconds if r.seconds else None,
                                "batch": B, "verify_seconds": t_verify, "compile_seconds": compile_s},

@@ -61,6 +61,24 @@ def _activation(kind: str, prelu_init: float):
     return {"relu": nnx.relu, "elu": nnx.elu, "tanh": jnp.tanh, "gelu": nnx.gelu, "selu": nnx.selu}[kind]
 
 
+def _torch_uniform(fan_in_axis: int = -2):
+    """PyTorch's nn.Linear initialisation (MPNet's): U(-1/sqrt(fan_in), 1/sqrt(fan_in))."""
+
+    def init(key, shape, dtype=jnp.float32):
+        bound = 1.0 / jnp.sqrt(shape[0] if len(shape) > 1 else shape[-1])
+        return jax.random.uniform(key, shape, dtype, -bound, bound)
+
+    return init
+
+
+def _linear(din: int, dout: int, init: str, rngs: nnx.Rngs) -> nnx.Linear:
+    if init == "torch":
+        bound = 1.0 / float(din) ** 0.5
+        bias = lambda key, shape, dtype=jnp.float32: jax.random.uniform(key, shape, dtype, -bound, bound)  # noqa
+        return nnx.Linear(din, dout, kernel_init=_torch_uniform(), bias_init=bias, rngs=rngs)
+    return nnx.Linear(din, dout, rngs=rngs)
+
+
 class MLP(nnx.Module):
     """Linear layers with an activation after each hidden one; optional dropout.
 
@@ -69,12 +87,12 @@ class MLP(nnx.Module):
     """
 
     def __init__(self, din: int, hidden, dout: int, activation: str, prelu_init: float, rngs: nnx.Rngs,
-                 dropout: float = 0.0, n_dropout: int = 0):
+                 dropout: float = 0.0, n_dropout: int = 0, init: str = "torch"):
         sizes = [din, *[int(h) for h in hidden]]
-        self.layers = nnx.List([nnx.Linear(a, b, rngs=rngs) for a, b in zip(sizes[:-1], sizes[1:])])
+        self.layers = nnx.List([_linear(a, b, init, rngs) for a, b in zip(sizes[:-1], sizes[1:])])
         acts = [_activation(activation, prelu_init) for _ in hidden]
         self.acts = nnx.List(acts) if activation == "prelu" else acts
-        self.out = nnx.Linear(sizes[-1], dout, rngs=rngs)
+        self.out = _linear(sizes[-1], dout, init, rngs)
         self.drop = nnx.Dropout(dropout) if dropout > 0 else None
         self.n_dropout = n_dropout if dropout > 0 else 0
 
@@ -91,11 +109,12 @@ class MPNet(nnx.Module):
         c = spec.model
         din = spec.cloud_points * spec.workspace_dim
         rep = spec.normalizer().rep_dim
-        self.enet = MLP(din, c.enet_layers, spec.latent, c.activation, c.prelu_init, rngs)
+        self.enet = MLP(din, c.enet_layers, spec.latent, c.activation, c.prelu_init, rngs, init=c.init)
         if spec.encoder == "cae":
-            self.decoder = MLP(spec.latent, tuple(reversed(c.enet_layers)), din, c.activation, c.prelu_init, rngs)
+            self.decoder = MLP(spec.latent, tuple(reversed(c.enet_layers)), din, c.activation, c.prelu_init, rngs,
+                               init=c.init)
         self.pnet = MLP(spec.latent + 2 * rep, c.pnet_layers, rep, c.activation, c.prelu_init, rngs,
-                        dropout=c.dropout, n_dropout=len(c.pnet_layers) - 1)
+                        dropout=c.dropout, n_dropout=len(c.pnet_layers) - 1, init=c.init)
 
 
 def init_model(spec: ModelSpec, seed: int = 0):

@@ -28,7 +28,7 @@ __all__ = ["CAUSES", "NeuralPlanner", "PlanBatch", "plan"]
 
 # -- numpy boundary -----------------------------------------------------------------------
 
-HOST_ONLY = ("batch", "hybrid", "expert", "verify")  # settings the jitted planner does not see
+HOST_ONLY = ("batch", "driver", "hybrid", "expert", "verify")  # settings the jitted planner does not see
 _PLANNERS: dict = {}  # (spec, checker function, config) -> (Core, batched jit, single jit)
 
 
@@ -44,7 +44,8 @@ def _compiled(model, check_fn, config: PlannerConfig):
     key = (json.dumps(model.spec.to_dict(), sort_keys=True), id(check_fn), json.dumps(traced, sort_keys=True))
     if key not in _PLANNERS:
         core = Core(model, check_fn, config)
-        _PLANNERS[key] = (core, jax.jit(core.plan_many, static_argnames="lanes"), jax.jit(core.plan_one))
+        _PLANNERS[key] = (core, {"vmap": jax.jit(core.plan_many, static_argnames="lanes"),
+                                 "map": jax.jit(core.plan_seq)}, jax.jit(core.plan_one))
     return _PLANNERS[key]
 
 
@@ -57,6 +58,7 @@ class PlanBatch:
     cause: np.ndarray  # index into CAUSES
     checks: np.ndarray
     attempts: np.ndarray
+    steps: np.ndarray  # state-machine steps (collision-check rounds) per query
     cost: np.ndarray
     seconds: float  # wall time of the jitted planning (after compilation)
 
@@ -89,6 +91,12 @@ class NeuralPlanner:
     @property
     def space(self):
         return self.model.space
+
+    @property
+    def driver(self) -> str:
+        if self.config.driver == "auto":
+            return "map" if jax.default_backend() == "cpu" else "vmap"
+        return self.config.driver
 
     def cpu_checker(self, env: int):
         from ..validity import Checker
@@ -124,7 +132,11 @@ class NeuralPlanner:
         live = (np.arange(size) < n) & _live
         args = [jnp.asarray(pad(a)) for a in (env, starts, goals, seeds)]
         t0 = time.perf_counter()
-        r = jax.block_until_ready(self._batched(*self._args(), *args, jnp.asarray(live), lanes=lanes))
+        if self.driver == "vmap":
+            r = self._batched["vmap"](*self._args(), *args, jnp.asarray(live), lanes=lanes)
+        else:
+            r = self._batched["map"](*self._args(), *args, jnp.asarray(live))
+        r = jax.block_until_ready(r)
         secs = time.perf_counter() - t0
         return self._result({k: np.asarray(v)[:n] for k, v in r.items()}, secs)
 
@@ -139,10 +151,10 @@ class NeuralPlanner:
     def _result(self, r, secs) -> PlanBatch:
         if r is None:
             z = np.zeros(0)
-            return PlanBatch([], z.astype(bool), z.astype(int), z.astype(int), z.astype(int), z, secs)
+            return PlanBatch([], z.astype(bool), z.astype(int), z.astype(int), z.astype(int), z.astype(int), z, secs)
         paths = [r["path"][b, : r["length"][b]].astype(np.float64) for b in range(len(r["length"]))]
         return PlanBatch(paths, r["success"].astype(bool), r["cause"].astype(int), r["checks"].astype(np.int64),
-                         r["attempts"].astype(int), r["cost"].astype(np.float64), secs)
+                         r["attempts"].astype(int), r["steps"].astype(np.int64), r["cost"].astype(np.float64), secs)
 
     def verify(self, env, result: PlanBatch) -> np.ndarray:
         """Dense re-check (CPU, float64) of the successful paths; failures get cause 'collision'."""

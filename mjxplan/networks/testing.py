@@ -152,6 +152,6 @@ def tiny_planner_config(**kw):
     """PlannerConfig with short loops, for CPU tests."""
     from .config import PlannerConfig
 
-    base = dict(steps=10, replan_steps=6, attempts=2, max_nodes=32, batch=16)
+    base = dict(steps=10, replan_steps=6, attempts=2, max_nodes=32, batch=16, driver="vmap")
     base.update(kw)
     return PlannerConfig(**base)
