@@ -81,7 +81,7 @@ def bench_training(a) -> dict:
         return out
     cmd = [sys.executable, str(ROOT / "benchmarks" / "torch_baseline.py"), "--pairs", str(a.pairs), "--envs",
            str(a.envs), "--latent", str(spec.latent), "--dim", str(a.dim), "--batch", str(a.batch), "--epochs",
-           str(a.torch_epochs), "--hidden", ",".join(map(str, a.hidden))]
+           str(a.torch_epochs), "--hidden", ",".join(map(str, a.hidden))] + (["--tf32"] if a.torch_tf32 else [])
     if a.end_to_end:
         out["torch_note"] = "the baseline trains PNet on fixed encodings (MPNet's protocol) only"
     try:
@@ -193,7 +193,8 @@ def main(argv=None) -> dict:
     p.add_argument("--model", help="trained checkpoint for planning (default: train one briefly)")
     p.add_argument("--data", help="native directory for planning (with --model)")
     p.add_argument("--split", default="unseen")
-    p.add_argument("--queries", type=int, default=16384)
+    p.add_argument("--queries", type=int, default=65536, help="queries planned per batched call (>> lanes: "
+                   "finished lanes take new queries, so the slowest queries matter less)")
     p.add_argument("--batches", type=int, nargs="+", default=[1024, 4096, 16384])
     p.add_argument("--latency", type=int, default=100, help="single queries timed")
     p.add_argument("--planner", nargs="*", default=[], help="PlannerConfig overrides, e.g. steps=40")
@@ -201,6 +202,8 @@ def main(argv=None) -> dict:
     p.add_argument("--unseen-envs", type=int, default=10)
     p.add_argument("--train-paths", type=int, default=50)
     p.add_argument("--train-epochs", type=int, default=30)
+    p.add_argument("--fp32", action="store_true", help="full-precision float32 matmuls in JAX (no TF32)")
+    p.add_argument("--torch-tf32", action="store_true", help="let the PyTorch baseline use TF32 matmuls")
     p.add_argument("--quick", action="store_true", help="tiny sizes: a smoke test of this script on a CPU")
     a = p.parse_args(argv)
     if a.quick:
@@ -210,8 +213,11 @@ def main(argv=None) -> dict:
         a.planner = a.planner or ["steps=10", "replan_steps=6", "attempts=2"]
     import jax
 
+    if a.fp32:  # full float32 matmuls (PyTorch's default on GPUs) instead of XLA's default precision
+        jax.config.update("jax_default_matmul_precision", "highest")
     report = {"device": jax.devices()[0].device_kind, "backend": jax.default_backend(),
-              "jax": jax.__version__, "cpu_count": os.cpu_count()}
+              "jax": jax.__version__, "cpu_count": os.cpu_count(),
+              "matmul_precision": "highest" if a.fp32 else "default"}
     if not a.skip_training:
         report["training"] = bench_training(a)
     if not a.skip_planning:

@@ -47,8 +47,10 @@ def main(argv=None) -> dict:
     p.add_argument("--lr", type=float, default=0.01)
     p.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--tf32", action="store_true", help="allow TF32 matmuls (PyTorch's default is full float32)")
     a = p.parse_args(argv)
     torch.manual_seed(a.seed)
+    torch.backends.cuda.matmul.allow_tf32 = a.tf32
     dev = torch.device(a.device)
     hidden = tuple(int(h) for h in a.hidden.split(","))
     net = build(a.latent + 2 * a.dim, a.dim, hidden).to(dev)
@@ -88,7 +90,7 @@ def main(argv=None) -> dict:
     best = min(times)
     out = {"framework": "torch " + torch.__version__, "device": str(dev) if dev.type != "cuda"
            else torch.cuda.get_device_name(dev), "batch": a.batch, "pairs": a.pairs, "steps_per_epoch": nb,
-           "epoch_seconds": times, "samples_per_second": nb * a.batch / best}
+           "epoch_seconds": times, "samples_per_second": nb * a.batch / best, "tf32": a.tf32}
     print(json.dumps(out))
     return out
 

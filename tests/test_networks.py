@@ -112,6 +112,17 @@ def test_activation_choice(act):
     assert has_prelu == (act == "prelu")
 
 
+def test_pytorch_initialisation_by_default():
+    spec = spec_for(Space("Rn", (-1, -1), (1, 1)), model=ModelConfig(enet_layers=(64,), latent=4, pnet_layers=(256, 32)))
+    params = split_model(spec)[1]
+    for layer, fan_in in ((params["pnet"]["layers"][0], 4 + 4), (params["pnet"]["layers"][1], 256)):
+        k, b = np.asarray(layer["kernel"]), np.asarray(layer["bias"])
+        bound = 1 / np.sqrt(fan_in)  # nn.Linear: U(-1/sqrt(fan_in), 1/sqrt(fan_in)) for weights and biases
+        assert np.abs(k).max() <= bound and np.abs(k).max() > 0.9 * bound and np.abs(b).max() <= bound
+        assert np.std(k) == pytest.approx(bound / np.sqrt(3), rel=0.1)
+    assert np.asarray(params["pnet"]["acts"][0]["negative_slope"]) == pytest.approx(0.25)
+
+
 def test_spec_json_round_trip():
     spec = spec_for(Space("SE3", (0, 0, 0), (1, 2, 3)), w=3, encoder="cae")
     assert ModelSpec.from_dict(json.loads(json.dumps(spec.to_dict()))) == spec

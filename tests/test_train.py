@@ -57,15 +57,13 @@ def test_cae_pretraining_then_frozen_encoder(native, tmp_path):
     r = train(cfg, tmp_path / "cae")
     cae = json.loads((tmp_path / "cae" / "loss.json").read_text())["cae_history"]
     assert len(cae) == 15 and cae[-1] < cae[0]
-    from mjxplan.networks import checkpoint as ck
-
     m = load_model(tmp_path / "cae")
     assert "decoder" in m.params
     m0 = load_model(tmp_path / "cae", step=0)  # after pretraining, before PNet training
     for a, b in zip(leaves(m0.params["enet"]), leaves(m.params["enet"])):
         np.testing.assert_array_equal(a, b)  # MPNet's encoder stays frozen
     assert any(not np.array_equal(a, b) for a, b in zip(leaves(m0.params["pnet"]), leaves(m.params["pnet"])))
-    assert r.step == 3 and ck is not None
+    assert r.step == 3
 
 
 def test_optimizers_and_schedules(native, tmp_path):

@@ -259,7 +259,7 @@ class Core:
     def result(self, s: Lane) -> dict:
         i = jnp.arange(self.K)
         seg = self.space.distance(s.path[:-1], s.path[1:])
-        return {"path": s.path, "length": s.L, "success": s.cause == 0, "cause": s.cause, "checks": s.checks,
+        return {"path": s.path, "length": s.L, "success": s.live & (s.cause == 0), "cause": s.cause, "checks": s.checks,
                 "attempts": s.attempt, "steps": s.iters, "cost": jnp.sum(jnp.where(i[:-1] < s.L - 1, seg, 0.0))}
 
     def plan_one(self, pnet, fields, latents, env, start, goal, seed, live=True) -> dict:

@@ -92,7 +92,7 @@ def evaluate_model(model, planner: NeuralPlanner, q: Queries, config: EvalConfig
     hybrid = None
     if pc.hybrid:
         h = Hybrid(planner, pc)
-        hyb_ok, hyb_cost, statuses, calls, secs = neural_ok.copy(), cost.copy(), {}, 0, []
+        hyb_ok, hyb_cost, statuses, calls, secs, hchecks = neural_ok.copy(), cost.copy(), {}, 0, [], []
         todo = np.flatnonzero(~neural_ok)
         task = progress.add_task("hybrid repair", total=len(todo)) if progress is not None else None
         for i in todo:
@@ -100,6 +100,7 @@ def evaluate_model(model, planner: NeuralPlanner, q: Queries, config: EvalConfig
             statuses[res.status] = statuses.get(res.status, 0) + 1
             calls += res.expert_calls
             secs.append(res.seconds)
+            hchecks.append(res.checks)
             if res.path is not None:
                 hyb_ok[i], final[i], hyb_cost[i] = True, res.path, path_cost(space, res.path)
             if task is not None:
@@ -109,6 +110,7 @@ def evaluate_model(model, planner: NeuralPlanner, q: Queries, config: EvalConfig
         hybrid = {"success_rate": float(hyb_ok.mean()), "successes": int(hyb_ok.sum()), "repaired": len(todo),
                   "status": statuses, "expert_calls": calls, "cost_ratio": _stats(hratio),
                   "seconds_per_repair": _stats(secs), "seconds_total": float(np.sum(secs)),
+                  "checks_per_repair": _stats(hchecks),
                   "per_query_success": hyb_ok.astype(int).tolist()}
 
     lat = []
@@ -124,7 +126,8 @@ def evaluate_model(model, planner: NeuralPlanner, q: Queries, config: EvalConfig
                    "cost_ratio": _stats(ratio), "checks": _stats(r.checks), "attempts": _stats(r.attempts), "steps": _stats(r.steps),
                    "failures": causes,
                    "batched": {"seconds": r.seconds, "queries_per_second": n / r.seconds if r.seconds else None,
-                               "batch": B, "verify_seconds": t_verify, "compile_seconds": compile_s},
+                               "lanes": B if planner.driver == "vmap" else 1, "driver": planner.driver,
+                               "verify_seconds": t_verify, "compile_seconds": compile_s},
                    "latency": {"queries": k, **{key: v for key, v in _stats(lat).items() if key != "count"}},
                    "per_query_success": neural_ok.astype(int).tolist(),
                    "per_query_cost_ratio": [None if not np.isfinite(x) else float(x) for x in ratio]},
@@ -217,9 +220,10 @@ def table(report: dict):
 
     t = Table(title=f"MPNet on split {report['split']}: {report['queries']} queries, "
                     f"{report['environments']} environments ({report['device']})")
-    for col in ("model", "neural", "hybrid", "cost/expert", "hybrid cost", "queries/s", "latency ms",
-                "checks", "failures (neural)"):
-        t.add_column(col, justify="left" if col in ("model", "failures (neural)") else "right")
+    t.caption = ("neural / hybrid: success rates; cost: median path cost / expert path cost; q/s: batched "
+                 "queries per second; ms: median single-query latency; checks: mean states checked")
+    for col in ("model", "neural", "hybrid", "cost", "h.cost", "q/s", "ms", "checks", "failures"):
+        t.add_column(col, justify="left" if col in ("model", "failures") else "right", overflow="fold")
     for name, m in report["models"].items():
         nr, hy = m["neural"], m.get("hybrid")
         lat = nr["latency"].get("median")

@@ -247,7 +247,3 @@ def write_task(scene, path, out) -> None:
     except ImportError as e:
         raise UserError(f"cannot write a taskfile: the taskfile codec is not available ({e})") from None
     write_taskfile(scene, np.asarray(path), Path(out))
-
-
-def dumps(record: dict) -> str:
-    return json.dumps(record, indent=2)
