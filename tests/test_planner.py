@@ -115,9 +115,13 @@ def test_batched_and_single_query_planners_agree(setup):
     np.testing.assert_array_equal(batch.success, [x.success[0] for x in single])
     np.testing.assert_array_equal(batch.cause, [x.cause[0] for x in single])
     np.testing.assert_array_equal(batch.checks, [x.checks[0] for x in single])
-    refill = p.plan(env, starts, goals, seeds, batch=2)  # 2 lanes: each takes a new query when done
+    # 4 lanes, each taking the next query when done, and the last 2 running queries moved to a 2-lane vmap
+    narrow = NeuralPlanner(p.model, setup.scenes, np.zeros((2, 30, 2), np.float32), tiny_planner_config(tail_lanes=2))
+    refill = narrow.plan(env, starts, goals, seeds, batch=4)
     np.testing.assert_array_equal(refill.checks, batch.checks)
     np.testing.assert_array_equal(refill.cause, batch.cause)
+    for a, b in zip(refill.paths, batch.paths):
+        np.testing.assert_array_equal(a, b)
     assert batch.success.any()
     for i in np.flatnonzero(batch.success):  # the raw output of the jitted planner, before any re-check
         np.testing.assert_allclose(batch.paths[i], single[i].paths[0], atol=1e-4)

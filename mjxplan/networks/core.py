@@ -279,8 +279,14 @@ class Core:
 
         return jax.lax.map(one, (env, start, goal, seed, valid))
 
-    def plan_many(self, pnet, fields, latents, env, start, goal, seed, valid, lanes: int) -> dict:
-        """Plan the `valid` ones of N queries on `lanes` vmapped lanes; a finished lane takes the next query."""
+    def plan_many(self, pnet, fields, latents, env, start, goal, seed, valid, lanes: int, tail: int = 0) -> dict:
+        """Plan the `valid` ones of N queries on `lanes` vmapped lanes; a finished lane takes the next query.
+
+        With `tail` > 0, once every query has started and at most `tail` lanes
+        are still planning, those lanes move to a narrower vmap of `tail` lanes
+        to finish: the last, slowest queries then no longer pay for `lanes`
+        lanes per step.
+        """
         N = env.shape[0]
 
         def init(q, live):
@@ -292,8 +298,7 @@ class Core:
         r0 = jax.eval_shape(self.result, jax.tree.map(lambda a: a[0], state))
         res = jax.tree.map(lambda a: jnp.zeros((N, *a.shape), a.dtype), r0)
 
-        def body(c):
-            state, res, nxt = c
+        def advance(state, res, nxt):
             state = jax.vmap(lambda s: self.step(pnet, fields, s))(state)
             fin = state.live & (state.phase == DONE)
             tgt = jnp.where(fin, state.qid, N)
@@ -301,10 +306,21 @@ class Core:
             res = jax.tree.map(lambda r, o: r.at[tgt].set(o, mode="drop"), res, out)
             newq = nxt + jnp.cumsum(fin, dtype=jnp.int32) - 1
             fresh = jax.vmap(init)(newq, newq < N)
-            state = _select_lanes(fin, fresh, state)
-            return state, res, nxt + jnp.sum(fin, dtype=jnp.int32)
+            return _select_lanes(fin, fresh, state), res, nxt + jnp.sum(fin, dtype=jnp.int32)
 
-        _, res, _ = jax.lax.while_loop(lambda c: jnp.any(c[0].live), body, (state, res, jnp.int32(lanes)))
+        def wide(c):
+            state, _, nxt = c
+            running = jnp.any(state.live)
+            if tail:
+                running &= (nxt < N) | (jnp.sum(state.live) > tail)
+            return running
+
+        state, res, nxt = jax.lax.while_loop(wide, lambda c: advance(*c), (state, res, jnp.int32(lanes)))
+        if tail:
+            dead = jnp.argmin(state.live)  # some finished lane fills the unused narrow lanes
+            keep = jnp.nonzero(state.live, size=tail, fill_value=dead)[0]
+            narrow = jax.tree.map(lambda a: a[keep], state)
+            _, res, _ = jax.lax.while_loop(lambda c: jnp.any(c[0].live), lambda c: advance(*c), (narrow, res, nxt))
         return res
 
     def contract(self, pnet, fields, latents, env, path, L) -> dict:

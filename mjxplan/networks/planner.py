@@ -28,7 +28,7 @@ __all__ = ["CAUSES", "NeuralPlanner", "PlanBatch", "plan"]
 
 # -- numpy boundary -----------------------------------------------------------------------
 
-HOST_ONLY = ("batch", "driver", "hybrid", "expert", "verify")  # settings the jitted planner does not see
+HOST_ONLY = ("batch", "tail_lanes", "driver", "hybrid", "expert", "verify")  # settings the jitted planner does not see
 _PLANNERS: dict = {}  # (spec, checker function, config) -> (Core, batched jit, single jit)
 
 
@@ -44,7 +44,7 @@ def _compiled(model, check_fn, config: PlannerConfig):
     key = (json.dumps(model.spec.to_dict(), sort_keys=True), id(check_fn), json.dumps(traced, sort_keys=True))
     if key not in _PLANNERS:
         core = Core(model, check_fn, config)
-        _PLANNERS[key] = (core, {"vmap": jax.jit(core.plan_many, static_argnames="lanes"),
+        _PLANNERS[key] = (core, {"vmap": jax.jit(core.plan_many, static_argnames=("lanes", "tail")),
                                  "map": jax.jit(core.plan_seq)}, jax.jit(core.plan_one))
     return _PLANNERS[key]
 
@@ -133,7 +133,9 @@ class NeuralPlanner:
         args = [jnp.asarray(pad(a)) for a in (env, starts, goals, seeds)]
         t0 = time.perf_counter()
         if self.driver == "vmap":
-            r = self._batched["vmap"](*self._args(), *args, jnp.asarray(live), lanes=lanes)
+            tail = self.config.tail_lanes
+            tail = (lanes // 16 if lanes >= 1024 else 0) if tail < 0 else min(tail, lanes // 2)
+            r = self._batched["vmap"](*self._args(), *args, jnp.asarray(live), lanes=lanes, tail=tail)
         else:
             r = self._batched["map"](*self._args(), *args, jnp.asarray(live))
         r = jax.block_until_ready(r)
@@ -214,12 +216,15 @@ def plan(model, data, env: int, start, goal, out=None, taskfile=None, config: Pl
     start, goal = _as_state("start", start, space), _as_state("goal", goal, space)
     planner = NeuralPlanner(model, [scene], split.clouds[row:row + 1], config)
     check_query(planner.cpu_checker(0), start, goal, env)
-    r = planner.plan_single(0, start, goal, seed)
+    t0 = time.perf_counter()
+    planner.plan_single(0, start, goal, seed)  # compiles (the first time in this process)
+    first = time.perf_counter() - t0
+    r = planner.plan_single(0, start, goal, seed)  # the same query again, timed
     if config.verify:
         planner.verify([0], r)
     record = {"env": int(env), "start": start.tolist(), "goal": goal.tolist(), "neural_success": bool(r.success[0]),
               "cause": CAUSES[int(r.cause[0])], "checks": int(r.checks[0]), "attempts": int(r.attempts[0]),
-              "neural_seconds": r.seconds, "model": str(model.path), "data": str(data.root), "seed": int(seed)}
+              "neural_seconds": r.seconds, "compile_seconds": max(0.0, first - r.seconds), "model": str(model.path), "data": str(data.root), "seed": int(seed)}
     path, mode = (r.paths[0] if r.success[0] else None), "neural"
     if not r.success[0] and config.hybrid:
         h = Hybrid(planner, config).repair(0, r.paths[0], seed)
