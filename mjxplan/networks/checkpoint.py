@@ -48,9 +48,9 @@ def manager(workdir, keep: int = 3, create: bool = True):
     return ocp.CheckpointManager(path, options=opts, item_names=("params", "train", "meta"))
 
 
-def split_model(spec: ModelSpec, seed: int = 0):
-    """(graphdefs, params) per submodule; params are pure dicts of arrays."""
-    model = MPNet(spec, nnx.Rngs(seed))
+def split_model(spec: ModelSpec, seed: int = 0, shapes_only: bool = False):
+    """(graphdefs, params) per submodule; params are pure dicts of arrays (of ShapeDtypeStructs)."""
+    model = nnx.eval_shape(lambda: MPNet(spec, nnx.Rngs(seed))) if shapes_only else MPNet(spec, nnx.Rngs(seed))
     graphs, params = {}, {}
     for name in SUBMODULES:
         if hasattr(model, name):
@@ -60,7 +60,12 @@ def split_model(spec: ModelSpec, seed: int = 0):
 
 
 def abstract(tree):
-    return jax.tree.map(lambda a: jax.ShapeDtypeStruct(np.shape(a), jnp.asarray(a).dtype), tree)
+    def one(a):
+        if isinstance(a, jax.ShapeDtypeStruct):
+            return a
+        return jax.ShapeDtypeStruct(np.shape(a), jnp.asarray(a).dtype)
+
+    return jax.tree.map(one, tree)
 
 
 def save(mgr, step: int, params: dict, train_state: dict, meta: dict) -> None:
@@ -156,7 +161,7 @@ def load_model(path, step: int | None = None) -> LoadedModel:
         spec = ModelSpec.from_dict(meta["spec"])
     except (KeyError, UserError) as e:
         raise UserError(f"{path}: checkpoint step {step} has no usable model spec ({e})") from None
-    graphs, like = split_model(spec)
+    graphs, like = split_model(spec, shapes_only=True)
     params, _, meta = restore(mgr, step, like, None)
     return LoadedModel(spec, graphs, params, step, meta, path)
 

@@ -69,7 +69,8 @@ class TrainConfig:
     reverse_pairs: bool = _f(False, "also train on every path reversed (goal-side tree of the planner)")
     cae_epochs: int = _f(50, "contractive-autoencoder pretraining epochs (encoder=cae)")
     cae_lambda: float = _f(1e-3, "CAE weight penalty on the encoder's last layer (MPNet: 1e-3)")
-    cae_learning_rate: float = _f(0.01, "CAE learning rate (same optimizer)")
+    cae_optimizer: str = _f("adagrad", f"CAE optimizer (MPNet: PyTorch's Adagrad defaults): {', '.join(OPTIMIZERS)}")
+    cae_learning_rate: float = _f(0.01, "CAE learning rate")
     cae_batch_size: int = _f(100, "clouds per CAE step (capped at the number of training clouds)")
     val_split: str = _f("val", "split for the validation loss ('' to skip)")
     checkpoint_every: int = _f(1, "epochs between checkpoints")
@@ -78,7 +79,8 @@ class TrainConfig:
     progress: bool = _f(True, "show a progress bar")
 
     def __post_init__(self):
-        for name, valid in (("encoder", ENCODERS), ("optimizer", OPTIMIZERS), ("lr_schedule", SCHEDULES)):
+        for name, valid in (("encoder", ENCODERS), ("optimizer", OPTIMIZERS), ("cae_optimizer", OPTIMIZERS),
+                            ("lr_schedule", SCHEDULES)):
             if getattr(self, name) not in valid:
                 raise ValueError(f"{name} {getattr(self, name)!r}; valid: {', '.join(valid)}")
         for name in ("batch_size", "checkpoint_every", "keep_checkpoints", "plot_every", "cae_batch_size"):

@@ -11,6 +11,7 @@ from its last checkpoint continues exactly as if it had never stopped.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -157,7 +158,7 @@ def pretrain_cae(spec, graphs, params, clouds, cfg: TrainConfig, progress=None) 
 
     x = spec.normalizer().cloud(clouds)
     nb, bs = _steps(len(x), cfg.cae_batch_size)
-    tx = make_optimizer(cfg, optax.constant_schedule(cfg.cae_learning_rate))
+    tx = make_optimizer(dataclasses.replace(cfg, optimizer=cfg.cae_optimizer), optax.constant_schedule(cfg.cae_learning_rate))
     trainable = {"enet": params["enet"], "decoder": params["decoder"]}
     opt_state = tx.init(trainable)
 
