@@ -9,7 +9,7 @@ folder so a new user can look at every artefact:
     OUT/dataset_paths.png     expert paths drawn on their scenes
     OUT/mpnet/                a small trained MPNet (checkpoints, loss curve)
     OUT/planned.json, OUT/planned.png, OUT/eval/   a neural plan and a small evaluation
-    OUT/task.xml (+ task_problem.xml)              a path decoded to a Kautham taskfile
+    OUT/kautham/task.xml (+ task_problem.xml, its models and controls)   a path decoded for Kautham
 """
 from __future__ import annotations
 
@@ -79,10 +79,11 @@ def quickstart(out: str | Path = "mjxplan-quickstart", seed: int = 0, envs: int 
     rec = ds.env(ds.env_indices[-1])
     path = rec.path(0)
     if _mpnet_available():
-        path = _mpnet_steps(console, out, native, ds_dir, rec, seed, epochs, summary) or path
+        planned = _mpnet_steps(console, out, native, ds_dir, rec, seed, epochs, summary)
+        path = path if planned is None else planned
 
     console.rule("[bold]9. decode: a path to a Kautham taskfile")
-    task = codecs.decode(ds_dir, rec.index, np.asarray(path), out / "task.xml")
+    task = codecs.decode(ds_dir, rec.index, np.asarray(path), out / "kautham" / "task.xml")
     console.print(f"  wrote {task} and its problem file")
     summary["taskfile"] = str(task)
     summary["seconds"] = round(time.perf_counter() - t_start, 1)
@@ -93,36 +94,38 @@ def quickstart(out: str | Path = "mjxplan-quickstart", seed: int = 0, envs: int 
 
 def _mpnet_steps(console, out: Path, native, ds_dir: Path, rec, seed: int, epochs: int, summary: dict):
     """Train a small MPNet, plan one unseen query with it, evaluate on the unseen split."""
-    from .config import apply_overrides
+    from .networks.config import EvalConfig, TrainConfig
     from .networks.evaluate import evaluate
-    from .networks.planner import plan_path
-    from .networks.train import TrainConfig, train
+    from .networks.planner import plan
+    from .networks.train import train
     from .render import render_scene
 
-    console.rule("[bold]6. train: a small MPNet (CPU)")
-    cfg = apply_overrides(TrainConfig(), [f"epochs={epochs}", f"seed={seed}", "batch_size=100",
-                                          "model.pnet_hidden=[256,128,64]", "model.enet_hidden=[128,64]",
-                                          "optimizer=adam", "learning_rate=0.001"])
+    native_dir = out / "encoded" / "native"
+    console.rule("[bold]6. train: MPNet (ENet + PNet, MPNet's sizes) on the CPU")
     ckpt = out / "mpnet"
-    train(cfg, Path(native if not isinstance(native, dict) else out / "encoded" / "native"), ckpt)
+    train(TrainConfig(data=str(native_dir), epochs=epochs, seed=seed, optimizer="adam", learning_rate=1e-3),
+          ckpt)
     summary["checkpoint"] = str(ckpt)
 
     console.rule("[bold]7. plan: the network on an unseen environment")
     start, goal = rec.path(0)[0], rec.path(0)[-1]
-    res = plan_path(ckpt, ds_dir, rec.index, start, goal, seed=seed)
-    path = res.path if res.solved else None
+    r = plan(ckpt, native_dir, rec.index, start, goal, out=out / "planned.json", seed=seed)
+    path = np.asarray(r["path"]) if r["success"] else None
     if path is not None:
-        (out / "planned.json").write_text(json.dumps({"space": rec.scene.space.to_dict(),
-                                                      "names": list(rec.scene.space.names),
-                                                      "waypoints": np.asarray(path).tolist()}, indent=1))
         render_scene(rec.scene, out / "planned.png", paths=[rec.path(0), path], start=start, goal=goal,
-                     title="expert (blue) and MPNet (orange)")
-        console.print(f"  solved ({res.status}); wrote {out / 'planned.json'} and {out / 'planned.png'}")
+                     title=f"expert (blue) and MPNet, {r['mode']} (orange)")
+        console.print(f"  {r['mode']} success; wrote {out / 'planned.json'} and {out / 'planned.png'}")
     else:
-        console.print(f"  the network did not solve it ({res.status}); the expert path is decoded instead")
-    summary["planned"] = bool(path is not None)
+        console.print(f"  not solved ({r.get('cause')}); the expert path is decoded instead")
+    summary["planned"] = r["mode"]
 
-    console.rule("[bold]8. eval: neural and hybrid planners on the unseen split")
-    report = evaluate([ckpt], out / "encoded" / "native", split="unseen", out=out / "eval", max_queries=40)
-    summary["eval"] = report.get("summary", report) if isinstance(report, dict) else str(report)
+    console.rule("[bold]8. eval: neural and hybrid planners on the unseen environments")
+    report = evaluate([ckpt], native_dir, split="unseen", config=EvalConfig(max_queries=40, latency_queries=5),
+                      out=out / "eval.json")
+    from .networks.evaluate import table
+
+    console.print(table(report))
+    m = next(iter(report["models"].values()))
+    summary["eval"] = {"neural_success": m["neural"]["success_rate"],
+                       "hybrid_success": (m.get("hybrid") or {}).get("success_rate")}
     return path

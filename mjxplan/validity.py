@@ -324,10 +324,11 @@ def _full_fn(compiled: Compiled, margin: float, pair_chunk: float):
 def _broadphase_fn(compiled: Compiled, margin: float, pair_chunk: float):
     import jax
     import jax.numpy as jnp
+
+    mjx = _quiet_mjx()  # first: importing mujoco.mjx prints warnings about the optional Warp backend
     from mujoco.mjx._src import collision_driver as cd
     from mujoco.mjx._src.types import GeomType
 
-    mjx = _quiet_mjx()
     mx = mjx.put_model(compiled.model)
     d0 = mjx.make_data(mx)
     robot = _robot_only(compiled, margin)
