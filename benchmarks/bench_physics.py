@@ -25,10 +25,15 @@ import argparse
 import json
 import os
 import platform
+import sys
 import time
 
 import mujoco
+from pathlib import Path
+
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
 
 from mjxplan.dynamics import PropagationSettings
 from mjxplan.physics import PhysicsPropagator, PhysicsWorld

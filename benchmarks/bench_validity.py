@@ -22,10 +22,15 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import sys
 import time
 
 import mujoco
+from pathlib import Path
+
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
 
 from mjxplan.scenes import make_family
 from mjxplan.validity import PAIR_CHUNK, BatchChecker, Checker

@@ -530,11 +530,11 @@ def mjx_core(world: PhysicsWorld, substeps: int):
     scene of a family: per-path mocap poses and checker fields are arguments.
     """
     from .compile import compile_scene
-    from .validity import _mjx_function, _env_fields
+    from .validity import _mjx_function, checker_fields
 
     static = compile_scene(world.static_scene, copies=1, margin=world.margin)
     key = (world.structure, static.structure, world.margin, substeps)
-    fields = _stack_fields([_env_fields(static.model)])
+    fields = _stack_fields([checker_fields(static)])
     if key in _CORES:
         return _CORES[key], fields
     import jax
@@ -605,7 +605,7 @@ def replay_family(scenes: list[Scene], env, x0, controls, steps, settings: Propa
     (states[P, S + 1, n], ok[P]).
     """
     from .compile import compile_scene
-    from .validity import _env_fields
+    from .validity import checker_fields
 
     env = np.asarray(env, dtype=np.int64)
     worlds = [PhysicsWorld(sc, **world_kw) for sc in scenes]
@@ -613,7 +613,7 @@ def replay_family(scenes: list[Scene], env, x0, controls, steps, settings: Propa
         raise UserError("replay_family: the scenes do not share one physics structure (not one family)")
     prop = PhysicsPropagator(worlds[0], settings, backend="mjx")
     fn, _ = prop._mjx_core()
-    fields = _stack_fields([_env_fields(compile_scene(w.static_scene, copies=1, margin=w.margin).model)
+    fields = _stack_fields([checker_fields(compile_scene(w.static_scene, copies=1, margin=w.margin))
                             for w in worlds])
     mpos = np.stack([w.mocap_pos for w in worlds])[env]
     mquat = np.stack([w.mocap_quat for w in worlds])[env]

@@ -217,6 +217,11 @@ def _env_fields(model: mujoco.MjModel, robot_geoms: np.ndarray) -> _EnvFields:
                       model.geom_rbound.copy(), model.body_pos[bodies].copy(), model.body_quat[bodies].copy())
 
 
+def checker_fields(compiled: Compiled) -> _EnvFields:
+    """The per-environment fields of the MJX validity function for one compiled scene."""
+    return _env_fields(compiled.model, _robot_geoms(compiled))
+
+
 _MJX_CACHE: dict = {}  # (structure, options) -> (mjx model, jitted fn); shared by every checker
 TRACES = {"count": 0}  # how often the MJX validity function was traced (tests use it)
 PAIR_CHUNK = 0.125  # narrowphase pairs per loop step, as a fraction of the batch (see _mjx_function)
@@ -461,8 +466,7 @@ class BatchChecker:
         self.space, self.margin, self.chunk = scenes[0].space, float(margin), chunk
         self.compiled = compiled[0]
         _, self._fn = _mjx_function(compiled[0], self.margin, broadphase, pair_chunk)
-        rgeoms = _robot_geoms(compiled[0])
-        fields = [_env_fields(c.model, rgeoms) for c in compiled]
+        fields = [checker_fields(c) for c in compiled]
         # pad the environment axis to a power of two (repeating the last one): checkers
         # of one family with a similar number of environments share one compilation
         fields += [fields[-1]] * ((1 << int(np.ceil(np.log2(len(fields))))) - len(fields))
