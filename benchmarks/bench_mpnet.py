@@ -220,9 +220,10 @@ def main(argv=None) -> dict:
               "matmul_precision": "highest" if a.fp32 else "default"}
     if not a.skip_training:
         report["training"] = bench_training(a)
+        print(json.dumps({"training": report["training"]}), flush=True)  # survives a later time-out
     if not a.skip_planning:
         report["planning"] = bench_planning(a)
-    print(json.dumps(report, indent=2))
+    print(json.dumps(report, indent=2), flush=True)
     return report
 
 
