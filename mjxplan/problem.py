@@ -593,6 +593,10 @@ def solve_problem(path_or_scene, planner: str | None = None, time_limit: float |
     if p._query is None:
         raise UserError(f"{p.source or p._scene.name}: the problem has no query (<Queries><Query>)")
     meta = p._scene.meta.get("planner") or {}
+    from .experts.control import KAUTHAM_PLANNERS, control_planner_names
+
+    if (planner is None and meta.get("name") in KAUTHAM_PLANNERS) or (planner in control_planner_names()):
+        return _solve_control(p, meta, planner, time_limit, iterations, params)
     if planner is not None:
         p._planner_error = None
         if meta.get("name"):
@@ -610,6 +614,29 @@ def solve_problem(path_or_scene, planner: str | None = None, time_limit: float |
     from .experts import validate_config
 
     validate_config(p.config)
+    p.solve()
+    return p
+
+
+def _solve_control(p: "Problem", meta: dict, planner, time_limit, iterations, params) -> "Problem":
+    """A Kautham control problem (omplcRRTcar, ...): the kinodynamic expert with the file's parameters."""
+    from .experts.control import control_config_from_kautham, make_control_expert
+
+    overrides = dict(params or {})
+    if planner is not None:
+        overrides["planner"] = planner
+    if time_limit is not None:
+        overrides["time_limit"] = time_limit
+    if iterations is not None:
+        overrides["iterations"] = iterations
+    try:
+        ccfg = control_config_from_kautham(meta or {"name": "omplcRRTcar", "parameters": {}}, **overrides)
+    except TypeError as e:
+        raise UserError(f"control planner parameters: {e}") from None
+    p._planner_error = None
+    p.config = replace(p.config, time_limit=ccfg.time_limit, resolution=ccfg.resolution)
+    p._expert = make_control_expert(p.checker, ccfg)
+    p.control_config = ccfg
     p.solve()
     return p
 

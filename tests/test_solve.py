@@ -114,3 +114,18 @@ def test_kautham_problem_with_taskfile(tmp_path, kautham_files):
 
     t = read_taskfile(task)
     assert len(t.confs) == len(json.loads(out.read_text())["waypoints"])
+
+
+def test_kautham_control_problem_is_solved_by_the_kinodynamic_expert(tmp_path, kautham_files):
+    """omplcRRTcar: the car model with the file's control bounds; controls re-simulated before writing."""
+    car = MAZE.parents[2] / "OMPL_ctrl_demos" / "Table_Rooms_SE2" / "OMPL_cRRTcar_table_rooms_SE2_easy.xml"
+    out = tmp_path / "car.json"
+    assert main(["solve", str(car), "--time", "60", "--seed", "1", "--out", str(out)]) == 0
+    q = np.array(json.loads(out.read_text())["waypoints"])
+    from mjxplan.scenes import kautham
+
+    scene = kautham.load(car)
+    assert np.allclose(q[0], scene.query.start)
+    # the car stops inside the goal region, not exactly on the goal
+    assert scene.space.distance(q[-1], np.array(scene.query.goal)) < 0.1 * scene.space.max_extent
+    assert Checker(scene).valid(q).all()

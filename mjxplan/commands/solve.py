@@ -53,7 +53,15 @@ def run(args) -> int:
               f"({problem.config.planner}, status {r.status})", file=sys.stderr)
         return 1
     path = r.path
-    if not problem.checker.paths_valid(path[None], [len(path)], problem.config.resolution)[0]:
+    ccfg = getattr(problem, "control_config", None)
+    if ccfg is not None:  # kinodynamic: re-simulate the controls (waypoints are joined by arcs, not lines)
+        from ..experts.control import verify_paths
+
+        dense_ok = verify_paths(problem.scene, path[None], r.controls[None], r.durations[None], config=ccfg,
+                                states=r.states[None])[0]
+    else:
+        dense_ok = problem.checker.paths_valid(path[None], [len(path)], problem.config.resolution)[0]
+    if not dense_ok:
         print("mjxplan solve: the planner's path fails the dense collision re-check; nothing written",
               file=sys.stderr)
         return 1
@@ -65,6 +73,6 @@ def run(args) -> int:
     if args.taskfile:
         problem.write_taskfile(args.taskfile)
     atomic_write_bytes(out, (json.dumps(record, indent=1) + "\n").encode())
-    print(f"{len(path)} waypoints, cost {r.cost:.4g}, planned in {r.plan_time:.3f} s with {problem.config.planner}"
+    print(f"{len(path)} waypoints, cost {r.cost:.4g}, planned in {r.plan_time or r.time:.3f} s with {getattr(ccfg, 'planner', None) or problem.config.planner}"
           f" -> {out}" + (f", {args.taskfile}" if args.taskfile else ""))
     return 0
