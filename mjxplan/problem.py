@@ -45,6 +45,7 @@ import mujoco
 import numpy as np
 
 from .errors import UserError
+from .rotations import qconj, qmul, rotate
 from .experts import ExpertConfig, PlanResult, make_expert, planner_spec, resolve_planner
 from .experts.kautham import apply_kautham_parameter, kautham_defaults, kautham_parameters
 from .scene import Obstacle, Robot, Scene
@@ -54,22 +55,6 @@ log = logging.getLogger("mjxplan")
 # ExpertConfig fields that set_planner_parameter accepts by name
 _CONFIG_FIELDS = {"time_limit": float, "iterations": int, "simplify": bool, "resolution": float,
                   "incremental": bool, "objective": str}
-
-
-# -- quaternions (w, x, y, z), as Scene ------------------------------------------
-def _qmul(a, b) -> np.ndarray:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
-
-
-def _qconj(q) -> np.ndarray:
-    return np.array([q[0], -q[1], -q[2], -q[3]])
-
-
-def _rotate(q, v) -> np.ndarray:
-    return _qmul(_qmul(q, [0.0, *v]), _qconj(q))[1:]
 
 
 def _unit(q) -> np.ndarray:
@@ -415,13 +400,13 @@ class Problem:
         i = self._link_index(link)
         label, _ = _links(self._scene.robot)[i]
         lp, lq = _body_pose(self.scene, label, self._config_q)
-        li = _qconj(lq)
-        rel_pos = _rotate(li, np.asarray(o.pos) - lp)
-        rel_quat = _qmul(li, o.quat)
+        li = qconj(lq)
+        rel_pos = rotate(li, np.asarray(o.pos) - lp)
+        rel_quat = qmul(li, o.quat)
         geoms = []
         for j, g in enumerate(o.geoms):
-            gp = rel_pos + _rotate(rel_quat, g.pos)
-            gq = _qmul(rel_quat, g.quat)
+            gp = rel_pos + rotate(rel_quat, g.pos)
+            gq = qmul(rel_quat, g.quat)
             geoms.append(replace(g, pos=tuple(gp), quat=tuple(gq / np.linalg.norm(gq)), name=f"att_{o.name}_{j}"))
         self.attached[o.name] = Attached(o.name, r, i, label, tuple(rel_pos), tuple(rel_quat), tuple(geoms))
         self.attachments.append({"event": "attach", "obstacle": o.name, "robot": r, "link": i, "link_name": label,
@@ -444,7 +429,7 @@ class Problem:
 
     def _carried_pose(self, a: Attached):
         lp, lq = _body_pose(self.scene, a.link_name, self._config_q)
-        return lp + _rotate(lq, a.pos), _unit(_qmul(lq, a.quat))
+        return lp + rotate(lq, a.pos), _unit(qmul(lq, a.quat))
 
     def set_rob_controls(self, controls_file, init=None, goal=None) -> bool:
         """Kautham's SetRobControls: read the robot's controls from another .cntr file

@@ -17,6 +17,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from .rotations import quat_to_mat
 from .render import _footprint, draw_scene, plt, save_figure
 from .scene import Scene
 
@@ -43,7 +44,7 @@ def _box_corners(obstacle, pos, quat_wxyz) -> list[np.ndarray]:
     from .compile import _shape_vertices, _GEOM_TYPE
 
     hulls = []
-    R = _quat_mat(quat_wxyz)
+    R = quat_to_mat(quat_wxyz)
     for g in obstacle.geoms:
         if g.kind == "box":
             v = trimesh.creation.box(extents=2 * np.asarray(g.size[:3])).vertices
@@ -53,16 +54,9 @@ def _box_corners(obstacle, pos, quat_wxyz) -> list[np.ndarray]:
             v = g.vertices
         else:
             v = _shape_vertices(_GEOM_TYPE[g.kind], g.size)
-        v = np.asarray(v) @ _quat_mat(g.quat).T + np.asarray(g.pos)
+        v = np.asarray(v) @ quat_to_mat(g.quat).T + np.asarray(g.pos)
         hulls.append(SimpleNamespace(vertices=v @ R.T + np.asarray(pos)))
     return hulls
-
-
-def _quat_mat(q) -> np.ndarray:
-    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 def render_control_path(scene: Scene, result=None, out: str | Path = "path.png", *, config=None, path=None,

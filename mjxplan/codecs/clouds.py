@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..rotations import quat_to_mat as quat_matrix
 from ..scene import Geom, Obstacle, Scene
 
 log = logging.getLogger("mjxplan")
@@ -38,16 +39,6 @@ def workspace_dim(scene_or_space) -> int:
     """2 for SE2 and 2-dimensional Rn spaces, else 3."""
     space = getattr(scene_or_space, "space", scene_or_space)
     return 2 if space.kind == "SE2" or (space.kind == "Rn" and space.dim == 2) else 3
-
-
-def quat_matrix(q) -> np.ndarray:
-    """Rotation matrix of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 def geom_mesh(g: Geom):

@@ -55,44 +55,25 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from ..errors import UserError
-from ..scene import Scene
+from ..rotations import axis_angle_quat, quat_axis_angle, unit
+from ..scene import Scene, yaw_quat
 
 log = logging.getLogger("mjxplan")
 STYLES = ("seed", "kautham")
 
 
-# -- rotations (quaternions are (w, x, y, z) unless said otherwise) -------------
-def _unit(q) -> np.ndarray:
-    q = np.asarray(q, dtype=float)
-    n = np.linalg.norm(q)
-    if not np.isfinite(n) or n < 1e-12:
-        raise ValueError("zero quaternion")
-    return q / n
-
-
+# -- rotations (quaternions are (w, x, y, z)) ---------------------------------
 def quat_to_axis_angle(q) -> np.ndarray:
-    """(wx, wy, wz, theta) of a unit quaternion (w, x, y, z); theta in [0, pi]."""
-    q = _unit(q)
-    if q[0] < 0:
-        q = -q
-    s = np.linalg.norm(q[1:])
-    if s < 1e-12:
-        return np.array([0.0, 0.0, 1.0, 0.0])  # Kautham's dummy axis for a zero angle
-    return np.concatenate([q[1:] / s, [2.0 * np.arctan2(s, q[0])]])
+    """(wx, wy, wz, theta) of a unit quaternion; theta in [0, pi]; axis +z for a zero angle (Kautham's dummy)."""
+    axis, theta = quat_axis_angle(q)
+    return np.concatenate([axis, [theta]])
 
 
 def axis_angle_to_quat(a) -> np.ndarray:
     axis, theta = np.asarray(a[:3], dtype=float), float(a[3])
-    n = np.linalg.norm(axis)
-    if n < 1e-12:
-        if abs(np.sin(theta / 2)) > 1e-12:
-            raise ValueError("zero rotation axis with a non-zero angle")
-        return np.array([1.0, 0.0, 0.0, 0.0])
-    return np.concatenate([[np.cos(theta / 2)], np.sin(theta / 2) * axis / n])
-
-
-def _yaw_quat(yaw) -> np.ndarray:
-    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+    if np.linalg.norm(axis) < 1e-12 and abs(np.sin(theta / 2)) > 1e-12:
+        raise ValueError("zero rotation axis with a non-zero angle")
+    return axis_angle_quat(axis, theta)
 
 
 # -- robot configurations <-> <Conf> values -------------------------------------
@@ -160,11 +141,11 @@ def config_to_conf(scene: Scene, q: np.ndarray) -> np.ndarray:
     if r.mobile == "R2":
         pos, rot = [q[0], q[1], r.base_pos[2]], np.asarray(r.base_quat, dtype=float)
     elif r.mobile == "SE2":
-        pos, rot = [q[0], q[1], r.base_pos[2]], _yaw_quat(q[2])
+        pos, rot = [q[0], q[1], r.base_pos[2]], np.array(yaw_quat(q[2]))
     elif r.mobile == "R3":
         pos, rot = q[:3], np.asarray(r.base_quat, dtype=float)
     else:  # SE3, q = (x, y, z, qx, qy, qz, qw)
-        pos, rot = q[:3], _unit([q[6], q[3], q[4], q[5]])
+        pos, rot = q[:3], unit([q[6], q[3], q[4], q[5]])
     return np.array([*pos, rot[1], rot[2], rot[3], rot[0]], dtype=float)
 
 
@@ -185,7 +166,7 @@ def conf_to_config(scene: Scene, c: np.ndarray) -> np.ndarray:
         return c[:2].copy()
     if r.mobile == "R3":
         return c[:3].copy()
-    w, x, y, z = _unit([c[6], c[3], c[4], c[5]])
+    w, x, y, z = unit([c[6], c[3], c[4], c[5]])
     if r.mobile == "SE2":
         return np.array([c[0], c[1], np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))])
     return np.array([c[0], c[1], c[2], x, y, z, w])
@@ -245,7 +226,7 @@ def taskfile_text(scene: Scene, path, problem_name: str, attachments=(), style: 
     for i, ob in enumerate(scene.obstacles):
         if not ob.active:
             continue
-        rot = _unit(ob.quat)
+        rot = unit(ob.quat)
         if style == "seed":
             obj, r = ob.name, quat_to_axis_angle(rot)
         else:
@@ -376,7 +357,7 @@ def read_taskfile(file, scene: Scene | None = None, *, style: str = "seed",
                                 f"{'wx wy wz theta' if style == 'seed' else 'qx qy qz qw'})")
             name = _resolve_object(obj, names, where)
             try:
-                quat = axis_angle_to_quat(v[3:]) if style == "seed" else _unit([v[6], v[3], v[4], v[5]])
+                quat = axis_angle_to_quat(v[3:]) if style == "seed" else unit([v[6], v[3], v[4], v[5]])
             except ValueError as e:
                 raise UserError(f"{where}: bad orientation ({e})") from None
             obstacles[name] = (v[:3].copy(), quat)

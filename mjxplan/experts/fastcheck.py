@@ -40,7 +40,7 @@ TWO_PI = 2.0 * math.pi
 PI = math.pi
 
 
-def _qmul(a, b):
+def _qmul(a, b):  # plain-float version of rotations.qmul for the per-state hot path
     w1, x1, y1, z1 = a
     w2, x2, y2, z2 = b
     return [w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,

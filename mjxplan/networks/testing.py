@@ -19,16 +19,9 @@ import numpy as np
 
 from ..dataset import SHARDS, atomic_write_json, pad_paths, shard_name, write_shard
 from ..experts import ExpertConfig, make_expert
+from ..rotations import rotate
 from ..scenes import make_family
 from ..validity import Checker
-
-
-def _rotate(quat_wxyz, v):
-    w, x, y, z = quat_wxyz
-    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-    return v @ R.T
 
 
 def box_cloud(scene, n: int, workspace_dim: int, rng: np.random.Generator) -> np.ndarray:
@@ -42,8 +35,8 @@ def box_cloud(scene, n: int, workspace_dim: int, rng: np.random.Generator) -> np
     rows = []
     for (ob, g), k in zip(boxes, counts):
         local = rng.uniform(-1, 1, (k, 3)) * np.asarray(g.size[:3])
-        local = _rotate(g.quat, local) + np.asarray(g.pos)
-        rows.append(_rotate(ob.quat, local) + np.asarray(ob.pos))
+        local = rotate(g.quat, local) + np.asarray(g.pos)
+        rows.append(rotate(ob.quat, local) + np.asarray(ob.pos))
     return np.concatenate(rows)[:, :workspace_dim]
 
 

@@ -31,6 +31,7 @@ import mujoco
 import numpy as np
 
 from ..errors import UserError
+from ..rotations import axis_angle_quat, mat_to_quat, quat_axis_angle, quat_to_mat  # noqa: F401 (re-exported)
 from ..scene import IDENTITY, Geom
 
 HEADERS = ("#Inventor V2", "#VRML V1.0")
@@ -53,39 +54,7 @@ UNITS = {"METERS": 1.0, "CENTIMETERS": 1e-2, "MILLIMETERS": 1e-3, "MICROMETERS":
 
 # ---------------------------------------------------------------------------
 # small rigid-transform helpers (wxyz quaternions, 4x4 column-vector matrices)
-
-def quat_to_mat(q) -> np.ndarray:
-    m = np.zeros(9)
-    q = np.asarray(q, dtype=float)
-    mujoco.mju_quat2Mat(m, q / np.linalg.norm(q))
-    return m.reshape(3, 3)
-
-
-def mat_to_quat(r) -> np.ndarray:
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(r, dtype=float).ravel())
-    return q if q[0] >= 0 else -q
-
-
-def axis_angle_quat(axis, angle) -> np.ndarray:
-    axis = np.asarray(axis, dtype=float)
-    n = np.linalg.norm(axis)
-    if n == 0 or angle == 0:
-        return np.array(IDENTITY)
-    return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis / n])
-
-
-def quat_axis_angle(q) -> tuple[np.ndarray, float]:
-    """(unit axis, angle in [0, pi]) of a wxyz quaternion; axis +z for the identity."""
-    q = np.asarray(q, dtype=float)
-    q = q / np.linalg.norm(q)
-    if q[0] < 0:
-        q = -q
-    s = np.linalg.norm(q[1:])
-    if s < 1e-15:
-        return np.array([0.0, 0.0, 1.0]), 0.0
-    return q[1:] / s, float(2 * np.arctan2(s, q[0]))
-
+# (quaternion functions live in mjxplan.rotations)
 
 def rigid(pos=(0, 0, 0), quat=IDENTITY) -> np.ndarray:
     m = np.eye(4)

@@ -54,6 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
+from ..rotations import qconj, qmul
 from ..scene import IDENTITY, Geom, Obstacle, Query, Robot, Scene
 from ..spaces import Space, wrap_angle
 from . import inventor, models, register_family
@@ -68,17 +69,6 @@ _TOL = 1e-12
 
 # ---------------------------------------------------------------------------
 # quaternion helpers (wxyz unless said otherwise)
-
-def _qmul(a, b) -> np.ndarray:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
-
-
-def _qconj(q) -> np.ndarray:
-    return np.array([q[0], -q[1], -q[2], -q[3]])
-
 
 def params_to_quat(x1: float, x2: float, x3: float) -> np.ndarray:
     """Kautham's X1..X3 in [0, 1] -> unit quaternion (w, x, y, z)."""
@@ -150,7 +140,7 @@ class Mapping:
         """(world position, world quaternion wxyz, joint values) for parameters p."""
         if self.se3:
             pos = self.h + self.R @ (self.hl_min + p[:3] * self.span)
-            quat = _qmul(self.hq, params_to_quat(*p[3:6]))
+            quat = qmul(self.hq, params_to_quat(*p[3:6]))
         else:
             pos, quat = self.h.copy(), self.hq.copy()
         joints = np.where(self.movable, self.jl[:, 0] + p[6:] * (self.jl[:, 1] - self.jl[:, 0]), 0.0)
@@ -200,7 +190,7 @@ def _space_info(m: Mapping, dof_names: list[str], source: str) -> dict:
     if planar and x1_const and abs(abs(ez[2]) - 1) < 1e-9:
         s = 1.0 if ez[2] > 0 else -1.0
         tilt = np.array([0.0, 1.0, 0.0, 0.0]) if s < 0 else np.array(IDENTITY)  # R_home = Rz(alpha) * tilt
-        rz = _qmul(m.hq, _qconj(tilt))
+        rz = qmul(m.hq, qconj(tilt))
         alpha = float(2 * np.arctan2(rz[3], rz[0]))
         return {"kind": "SE2", "yaw_sign": s, "yaw_offset": alpha, "tilt": tilt.tolist()}
     return {"kind": "SE3"}
@@ -275,7 +265,7 @@ def config_to_controls(scene: Scene, q) -> np.ndarray:
             target[5] = inside[0] if len(inside) else cands[np.argmin(np.minimum(abs(cands - lo[5]), abs(cands - hi[5])))]
         elif kind == "SE3":
             qw = np.array([q[6], q[3], q[4], q[5]])
-            target[3:6] = quat_to_params(_qmul(_qconj(m.hq), qw))
+            target[3:6] = quat_to_params(qmul(qconj(m.hq), qw))
         rows[6:] = False
     return m.solve(target, rows)
 
@@ -289,11 +279,11 @@ def robot_pose(scene: Scene, q) -> tuple[np.ndarray, np.ndarray]:
     elif r.mobile in ("R2", "SE2"):
         yaw = q[2] if r.mobile == "SE2" else 0.0
         pos = np.array([q[0], q[1], r.base_pos[2]])
-        quat = _qmul(axis_angle_quat([0, 0, 1], yaw), r.base_quat)
+        quat = qmul(axis_angle_quat([0, 0, 1], yaw), r.base_quat)
     elif r.mobile == "R3":
         pos, quat = q[:3].copy(), np.asarray(r.base_quat)
     else:
-        pos, quat = q[:3].copy(), _qmul([q[6], q[3], q[4], q[5]], r.base_quat)
+        pos, quat = q[:3].copy(), qmul([q[6], q[3], q[4], q[5]], r.base_quat)
     return pos, np.array([quat[1], quat[2], quat[3], quat[0]])
 
 
@@ -914,9 +904,9 @@ def _bake(geoms, quat) -> list[Geom]:
     for g in geoms:
         if g.kind == "mesh":
             out.append(replace(g, vertices=np.asarray(g.vertices) @ R.T,
-                               pos=tuple(R @ np.asarray(g.pos)), quat=tuple(_qmul(quat, g.quat))))
+                               pos=tuple(R @ np.asarray(g.pos)), quat=tuple(qmul(quat, g.quat))))
         else:
-            out.append(replace(g, pos=tuple(R @ np.asarray(g.pos)), quat=tuple(_qmul(quat, g.quat))))
+            out.append(replace(g, pos=tuple(R @ np.asarray(g.pos)), quat=tuple(qmul(quat, g.quat))))
     return out
 
 
@@ -946,7 +936,7 @@ def _export_robot(scene: Scene, rname: str, mdir_rel: str, files: dict) -> tuple
         files[f"models/{mdir_rel}/{rname}.urdf"] = urdf
         top_pos, top_quat = _mjcf_top_pose(r.mjcf)
         pos = np.asarray(r.base_pos) + quat_to_mat(r.base_quat) @ top_pos
-        quat = _qmul(r.base_quat, top_quat)
+        quat = qmul(r.base_quat, top_quat)
         link_of = _mjcf_joint_links(r.mjcf)
         elem = [f'  <Robot robot="{mdir_rel}/{rname}.urdf" scale="1.0">', f"{ind}<Home {_home_attrs(pos, quat)} />",
                 "  </Robot>"]
