@@ -5,8 +5,7 @@
 builds ROOT/dataset (manifest + shards, as `mjxplan.dataset` reads them)
 from a scene family with expert paths from the foundation's OMPL expert,
 and ROOT/native (info.json + split npz files, as `networks.data` reads
-them). The obstacle clouds are points sampled uniformly inside every box of
-every active obstacle, as MPNet sampled its 2D blocks. This is a small,
+them), with the codecs' own cloud sampling and training pairs. This is a small,
 self-contained stand-in for `mjxplan generate` + `mjxplan encode --format
 native`, so that the network code is testable on its own.
 """
@@ -17,27 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..codecs.clouds import obstacle_cloud
+from ..codecs.native import make_pairs
 from ..dataset import SHARDS, atomic_write_json, pad_paths, shard_name, write_shard
 from ..experts import ExpertConfig, make_expert
-from ..rotations import rotate
 from ..scenes import make_family
 from ..validity import Checker
-
-
-def box_cloud(scene, n: int, workspace_dim: int, rng: np.random.Generator) -> np.ndarray:
-    """n points [n, w] uniformly inside the boxes of the active obstacles (zeros when there are none)."""
-    boxes = [(ob, g) for ob in scene.active_obstacles for g in ob.geoms if g.kind == "box"]
-    out = np.zeros((n, 3))
-    if not boxes:
-        return out[:, :workspace_dim]
-    counts = np.full(len(boxes), n // len(boxes))
-    counts[: n % len(boxes)] += 1
-    rows = []
-    for (ob, g), k in zip(boxes, counts):
-        local = rng.uniform(-1, 1, (k, 3)) * np.asarray(g.size[:3])
-        local = rotate(g.quat, local) + np.asarray(g.pos)
-        rows.append(rotate(ob.quat, local) + np.asarray(ob.pos))
-    return np.concatenate(rows)[:, :workspace_dim]
 
 
 def expert_paths(scene, count: int, seed: int, time_limit: float = 0.5, min_distance: float = 0.0):
@@ -59,22 +43,10 @@ def expert_paths(scene, count: int, seed: int, time_limit: float = 0.5, min_dist
     return out
 
 
-def _pairs(paths: list[np.ndarray], rows: list[int]):
-    env, cur, goal, nxt = [], [], [], []
-    for p, r in zip(paths, rows):
-        m = len(p) - 1
-        env.append(np.full(m, r, np.int64))
-        cur.append(p[:-1])
-        goal.append(np.repeat(p[-1:], m, 0))
-        nxt.append(p[1:])
-    cat = lambda a: np.concatenate(a).astype(np.float32)  # noqa: E731
-    return np.concatenate(env), cat(cur), cat(goal), cat(nxt)
-
-
 def write_split(path: Path, clouds, env_index, paths: list[np.ndarray], path_env: list[int], path_index: list[int],
                 dim: int) -> None:
     arr, lengths = pad_paths(paths, dim)
-    pe, pc, pg, pn = _pairs(paths, path_env)
+    pe, pc, pg, pn = make_pairs(arr, lengths, np.asarray(path_env, np.int64), reverse=False)
     np.savez(path, clouds=np.asarray(clouds, np.float32), env_index=np.asarray(env_index, np.int64), paths=arr,
              lengths=lengths, path_env=np.asarray(path_env, np.int64), path_index=np.asarray(path_index, np.int64),
              pair_env=pe, pair_current=pc, pair_goal=pg, pair_next=pn)
@@ -105,8 +77,7 @@ def make_native(root, family: str = "s2d", family_params: dict | None = None, se
                                                            "seed": seed}, "shards": shards, "version": 1})
     space = per_env[0][0].space
     w = space.workspace_dim
-    rng = np.random.default_rng(seed)
-    clouds = {e: box_cloud(s, cloud_points, w, rng) for e, (s, _) in per_env.items()}
+    clouds = {e: obstacle_cloud(s, cloud_points, [seed, e], dim=w) for e, (s, _) in per_env.items()}
     out = root / "native"
     out.mkdir(parents=True, exist_ok=True)
     layout = {"train": (range(seen), 0, n_train), "val": (range(seen), n_train, n_train + n_val),
