@@ -102,6 +102,8 @@ class PlannerConfig:
     resolution: float = _f(0.005, "motion checking resolution, fraction of the space extent (OMPL's)")
     chunk: int = _f(16, "states per collision-check call inside a motion check")
     margin: float = _f(0.0, "collision margin")
+    broadphase: bool = _f(False, "use the MJX checker's AABB broadphase (fast for large flat batches; "
+                                 "the planner checks a few states per lane, where plain MJX collision compiles faster)")
     dropout: bool = _f(True, "keep PNet's dropout on while planning (MPNet's stochastic proposals)")
     seed: int = _f(0, "base seed; query i plans with fold_in(seed, query seed)")
     driver: str = _f("auto", "batch driver: 'vmap' (lanes in parallel, for accelerators), 'map' (queries one "

@@ -83,7 +83,10 @@ class NeuralPlanner:
                 raise UserError(f"{model.path} plans in a {model.space.kind} space of dimension {model.space.dim}; "
                                 f"scene {s.name!r} has a {s.space.kind} space of dimension {s.space.dim}")
         self.model, self.scenes, self.config = model, list(scenes), config
-        self.checker = BatchChecker(self.scenes, margin=config.margin)
+        # a lane checks a few states per call: MJX's plain collision path suits that; the
+        # broadphase's compaction loop pays off on large flat batches, and under the planner's
+        # vmap it made XLA's GPU compilation take minutes (H200, 2026-12-13)
+        self.checker = BatchChecker(self.scenes, margin=config.margin, broadphase=config.broadphase)
         self.latents = model.encode(clouds)
         self.core, self._batched, self._single = _compiled(model, self.checker._fn, config)
         self._cpu: dict[int, object] = {}
