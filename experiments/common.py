@@ -45,6 +45,15 @@ def read_json(p: Path):
     return json.loads(Path(p).read_text())
 
 
+def rel(p) -> str:
+    """A path relative to the repository root where it lies inside it (results.json is committed)."""
+    p = Path(p).resolve()
+    try:
+        return str(p.relative_to(ROOT))
+    except ValueError:
+        return str(p)
+
+
 def write_json(p: Path, obj) -> Path:
     p = Path(p)
     p.parent.mkdir(parents=True, exist_ok=True)
@@ -60,6 +69,11 @@ class Timings:
     def __init__(self, path: Path):
         self.path = Path(path)
         self.data = read_json(self.path) if self.path.exists() else {}
+
+    def set(self, key: str, seconds: float) -> None:
+        """For stages that are redone on every call (not resumed): the last call's time."""
+        self.data[key] = float(seconds)
+        write_json(self.path, self.data)
 
     def add(self, key: str, seconds: float) -> None:
         self.data[key] = self.data.get(key, 0.0) + float(seconds)
@@ -285,3 +299,22 @@ def dataset_statistics(ds_dir: Path, max_paths: int = 2000, seed: int = 0) -> di
             "generation_runs": runs,
             "paths_per_second": (sum(r["paths"] for r in runs) / sum(r["seconds"] for r in runs)) if runs else None,
             "workers": runs[-1].get("workers") if runs else None}
+
+
+def direct_free(nd, q, resolution: float = 0.005) -> np.ndarray:
+    """bool per query: is the straight motion start -> goal already collision-free (a trivial query)?"""
+    from mjxplan.validity import Checker
+
+    out = np.zeros(len(q), bool)
+    for e in np.unique(q.env):
+        rows = np.flatnonzero(q.env == e)
+        ck = Checker(nd.scenes([q.split.env_index[e]])[0], backend="cpu")
+        out[rows] = ck.motions_valid(q.starts[rows], q.goals[rows], resolution)
+    return out
+
+
+def split_success(per_query_ok, mask) -> dict:
+    ok = np.asarray(per_query_ok, bool)
+    mask = np.asarray(mask, bool)
+    return {"queries": int(mask.sum()), "success": float(ok[mask].mean()) if mask.any() else None,
+            "successes": int(ok[mask].sum())}

@@ -8,9 +8,9 @@ and that a second call resumes instead of redoing the work.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
-import pytest
-
+from experiments.common import ROOT
 from experiments.mpnet_s2d import run as s2d
 from experiments.seed_study import run as seed
 
@@ -29,8 +29,9 @@ def test_seed_study_tiny(tmp_path):
         assert d["clearance"]["min"] >= 0.0  # stored paths are collision-free
     assert all(n == r["eval"]["queries"] for n in r["eval"]["query_match"].values())  # same queries in all datasets
     for f in r["figures"].values():
-        assert (tmp_path / f).exists() or __import__("pathlib").Path(f).exists()
-    assert r["taskfiles"] and all(__import__("pathlib").Path(t).read_text().startswith("<") for t in r["taskfiles"])
+        assert Path(f).suffix == ".png"
+        assert (ROOT / f).exists(), f  # relative to the repository root, or absolute
+    assert r["taskfiles"] and all((ROOT / t).read_text().lstrip().startswith("<") for t in r["taskfiles"])
     t = json.loads((out / "timings.json").read_text())
     assert t["train/RRT"] > 0 and "generate/RRT" in t
 

@@ -18,6 +18,7 @@ each capped at `--classical-time` seconds.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import time
@@ -27,8 +28,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from experiments.common import (Timings, encode_stage, evaluate_models, generate_stage, log,  # noqa: E402
-                                machine, path_cost, read_json, stats, train_stage, write_json)
+from experiments.common import (Timings, direct_free, encode_stage, evaluate_models, generate_stage,  # noqa: E402
+                                log, machine, path_cost, read_json, rel, split_success, stats, train_stage,
+                                write_json)
 
 HERE = Path(__file__).resolve().parent
 MPNET_PUBLISHED = {"neural_success": 0.97, "hybrid_success": 1.0, "mpnet_seconds": 0.11,
@@ -37,16 +39,16 @@ MPNET_PUBLISHED = {"neural_success": 0.97, "hybrid_success": 1.0, "mpnet_seconds
 SMALL_MODEL = ["model.enet_layers=[64,32]", "model.latent=8", "model.pnet_layers=[64,32]"]
 SCALES = {
     "tiny": {"train_envs": 3, "unseen": 1, "paths": 6, "iterations": 100, "epochs": 2, "model": SMALL_MODEL,
-             "cloud_points": 200, "max_queries": 4, "latency": 0, "classical": 1, "classical_time": 0.5,
+             "cloud_points": 200, "max_queries": 4, "latency": 0, "classical": 1, "classical_time": 0.5, "classical_expert": 1, "classical_expert_time": 0.2,
              "steps": 20, "hybrid_time": 0.2},
     # CPU scale: MPNet's 100 + 10 environments, 60 paths each instead of 4000
     "cpu": {"train_envs": 100, "unseen": 10, "paths": 60, "iterations": 1000, "epochs": 80, "model": [],
-            "cloud_points": 1400, "max_queries": 0, "latency": 50, "classical": 20, "classical_time": 5.0,
+            "cloud_points": 1400, "max_queries": 0, "latency": 50, "classical": 100, "classical_time": 5.0, "classical_expert": 50, "classical_expert_time": 2.0,
             "steps": 80, "hybrid_time": 1.0},
     # MPNet's: 4000 paths per training environment (the unseen ones need only a few hundred, but one
     # generation run gives every environment the same count)
     "full": {"train_envs": 100, "unseen": 10, "paths": 4000, "iterations": 1000, "epochs": 400, "model": [],
-             "cloud_points": 1400, "max_queries": 2000, "latency": 100, "classical": 50, "classical_time": 10.0,
+             "cloud_points": 1400, "max_queries": 2000, "latency": 100, "classical": 50, "classical_time": 10.0, "classical_expert": 50, "classical_expert_time": 10.0,
              "steps": 80, "hybrid_time": 1.0},
 }
 
@@ -68,8 +70,10 @@ def eval_config(sc: dict):
         f"planner.expert.time_limit={sc['hybrid_time']}"])
 
 
-def classical(nd, q, neural_cost: np.ndarray, picks, planner: str, cap: float, within: float) -> dict:
-    """Time of an optimizing OMPL planner on the picked queries: first solution, and within x% of MPNet's cost."""
+def classical(nd, q, neural_cost: np.ndarray, picks, planner: str, cap: float, within: float,
+              expert_picks=(), expert_cap: float = 2.0) -> dict:
+    """Time of an optimizing OMPL planner on the picked queries: first solution, within x% of MPNet's cost,
+    and (on `expert_picks`) within x% of the dataset expert's (RRT*) path cost, capped at `expert_cap`."""
     from ompl import base as ob
 
     from mjxplan.experts import ExpertConfig, make_expert
@@ -97,6 +101,17 @@ def classical(nd, q, neural_cost: np.ndarray, picks, planner: str, cap: float, w
             reached = r.solved and r.cost <= neural_cost[i] * (1 + within) + 1e-9
             match.append(r.plan_time if reached else cap)  # capped where not reached
             match_ok.append(bool(reached))
+    ex_t, ex_ok = [], []
+    for i in expert_picks:
+        ex = experts[int(q.env[i])]
+        target = float(q.expert_cost[i]) * (1 + within)
+        ex.objective.setCostThreshold(ob.Cost(target))
+        saved, ex.config = ex.config, dataclasses.replace(ex.config, time_limit=expert_cap)
+        r = ex.solve(q.starts[i], q.goals[i], int(q.index[i]))
+        ex.config = saved
+        reached = r.solved and r.cost <= target + 1e-9
+        ex_t.append(r.plan_time if reached else expert_cap)
+        ex_ok.append(bool(reached))
     for ex in experts.values():
         ex.close()
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -104,7 +119,10 @@ def classical(nd, q, neural_cost: np.ndarray, picks, planner: str, cap: float, w
     return {"queries": len(picks), "time_limit": cap, "first_solution_seconds": stats(first),
             "first_solution_found": int(np.isfinite(first).sum()), "first_cost_vs_mpnet": stats(fc),
             f"within_{int(round(100 * within))}pct_of_mpnet_seconds": stats(match),
-            "within_reached": int(np.sum(match_ok)), "within_queries": len(match_ok)}
+            "within_reached": int(np.sum(match_ok)), "within_queries": len(match_ok),
+            "expert_target_time_limit": expert_cap,
+            f"within_{int(round(100 * within))}pct_of_expert_seconds": stats(ex_t),
+            "expert_target_reached": int(np.sum(ex_ok)), "expert_target_queries": len(ex_ok)}
 
 
 def main(argv=None) -> int:
@@ -116,7 +134,7 @@ def main(argv=None) -> int:
     ap.add_argument("--epochs-per-call", type=int, default=0,
                     help="train at most this many epochs in this call, then exit (0: all); rerun to go on")
     ap.add_argument("--within", type=float, default=0.05, help="classical planners: cost target over MPNet's")
-    ap.add_argument("--only", choices=["generate", "train"], help="stop after this stage")
+    ap.add_argument("--only", choices=["generate", "encode", "train"], help="stop after this stage")
     args = ap.parse_args(argv)
     sc = SCALES[args.scale]
     out = Path(args.out)
@@ -141,7 +159,10 @@ def main(argv=None) -> int:
                        cloud_points=sc["cloud_points"], val_fraction=0.1, test_fraction=0.1)
     info = read_json(enc / "info.json")
     results.setdefault("dataset", {})["splits"] = {k: {"envs": len(v["envs"]), "paths": v["paths"]} for k, v in info["splits"].items()}
-    done = train_stage(enc, out / "model", sc["model"] + ["progress=false"], sc["epochs"], args.epochs_per_call,
+    if args.only == "encode":
+        write_json(results_path, results)
+        return 0
+    done = train_stage(enc, out / "model", sc["model"] + ["progress=false"] + (["keep_checkpoints=1"] if args.epochs_per_call else []), sc["epochs"], args.epochs_per_call,
                        timings, "s2d")
     loss = read_json(out / "model" / "loss.json")["history"]
     results["training"] = {"epochs": len(loss), "final": loss[-1] if loss else None}
@@ -165,16 +186,26 @@ def main(argv=None) -> int:
         ok = np.array(nr["per_query_success"], bool)
         ncost = np.array([path_cost(nd.space, p) if (p is not None and o) else np.nan
                           for p, o in zip(finals["mpnet"], ok)])
-        picks = np.sort(rng.choice(np.flatnonzero(ok), min(sc["classical"], int(ok.sum())), replace=False)) \
-            if ok.any() else np.array([], int)
+        direct = direct_free(nd, q)
+        # the classical planners on queries that need a detour (a straight start-goal motion is trivial for all)
+        pool = np.flatnonzero(ok & ~direct)
+        picks = np.sort(rng.choice(pool, min(sc["classical"], len(pool)), replace=False)) \
+            if len(pool) else np.array([], int)
         t = time.perf_counter()
-        cl = {p: classical(nd, q, ncost, picks, p, sc["classical_time"], args.within)
+        cl = {p: classical(nd, q, ncost, picks, p, sc["classical_time"], args.within,
+                           expert_picks=picks[:sc["classical_expert"]], expert_cap=sc["classical_expert_time"])
               for p in ("InformedRRTstar", "BITstar")}
-        timings.add(f"classical/{split}", time.perf_counter() - t)
+        timings.set(f"classical/{split}", time.perf_counter() - t)
         lat = nr["latency"]
         results["eval"][split] = {
             "queries": len(q), "environments": rep["environments"],
             "neural_success": nr["success_rate"], "hybrid_success": hy.get("success_rate"),
+            "trivial_queries": int(direct.sum()),
+            "neural_by_kind": {"trivial": split_success(ok, direct), "detour": split_success(ok, ~direct)},
+            "hybrid_by_kind": {"trivial": split_success(hy.get("per_query_success", ok), direct),
+                               "detour": split_success(hy.get("per_query_success", ok), ~direct)},
+            "detour_cost_ratio_vs_expert": stats(np.array([np.nan if x is None else x
+                                                           for x in nr["per_query_cost_ratio"]])[~direct]),
             "cost_ratio_vs_expert": nr["cost_ratio"], "hybrid_cost_ratio_vs_expert": hy.get("cost_ratio"),
             "latency_seconds": lat, "batched_seconds_per_query": nr["batched"]["seconds"] / len(q),
             "hybrid_repair_seconds": hy.get("seconds_per_repair"), "failures": nr["failures"],
@@ -211,9 +242,9 @@ def main(argv=None) -> int:
     k = k or [0]
     fig = render_grid([nd.scenes([q.split.env_index[q.env[i]]])[0] for i in k], res_dir / "figures" / "unseen_paths.png",
                       paths=[[q.expert[i]] + ([finals["mpnet"][i]] if finals["mpnet"][i] is not None else []) for i in k],
-                      cols=len(k), titles=[f"unseen env {int(q.split.env_index[q.env[i]])}: RRT* (blue), MPNet (orange)"
+                      cols=len(k), titles=[f"unseen env {int(q.split.env_index[q.env[i]])}: RRT* blue, MPNet orange"
                                            for i in k])
-    results["figures"] = {"unseen_paths": str(fig)}
+    results["figures"] = {"unseen_paths": rel(fig)}
     results["timings"] = timings.data
     write_json(results_path, results)
     log(f"all stages done; results {results_path}")

@@ -28,9 +28,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from experiments.common import (Timings, dataset_statistics, encode_stage, evaluate_models,  # noqa: E402
-                                expert_costs_for, generate_stage, log, machine, path_cost, read_json,
-                                stats, train_stage, write_json)
+from experiments.common import (Timings, dataset_statistics, direct_free, encode_stage,  # noqa: E402
+                                evaluate_models, expert_costs_for, generate_stage, log, machine, path_cost,
+                                read_json, rel, split_success, stats, train_stage, write_json)
 
 HERE = Path(__file__).resolve().parent
 
@@ -49,7 +49,7 @@ SCALES = {
              "hybrid_time": 0.2},
     # fits ~15-20 minutes of generation + training on a 2-core CPU; full MPNet sizes
     "cpu": {"envs": 40, "paths": 50, "unseen": 10, "epochs": 150, "model": [], "cloud_points": 1400,
-            "rrtstar_iterations": 1000, "max_queries": 0, "latency": 20, "examples": 4, "taskfiles": 3,
+            "rrtstar_iterations": 1000, "max_queries": 0, "latency": 20, "examples": 4, "taskfiles": 1,
             "stats_paths": 2000, "uni_envs": 20, "uni_paths": 12, "uni_time": 5.0, "probe": (2, 5), "steps": 80,
             "hybrid_time": 1.0},
     # the seed paper's scale: 140 environments x 1000 paths per expert
@@ -89,9 +89,11 @@ def eval_config(sc: dict):
         f"planner.expert.time_limit={sc['hybrid_time']}"])
 
 
-def summarize(report: dict, q, expert_costs: dict) -> dict:
-    """Per model: success, cost vs each expert (same queries), times."""
+def summarize(report: dict, q, expert_costs: dict, direct=None) -> dict:
+    """Per model: success, cost vs each expert (same queries), times; `direct` (bool per query: the straight
+    start-goal motion is free) splits success and cost into trivial and detour queries."""
     out = {}
+    direct = np.zeros(len(q), bool) if direct is None else np.asarray(direct, bool)
     for name, m in report["models"].items():
         nr, hy = m["neural"], m.get("hybrid") or {}
         ok = np.array(nr["per_query_success"], bool)
@@ -114,11 +116,15 @@ def summarize(report: dict, q, expert_costs: dict) -> dict:
             "hybrid_repair_seconds": hy.get("seconds_per_repair"),
             "hybrid_seconds_total": hy.get("seconds_total"),
             "failures": nr["failures"],
+            "neural_by_kind": {"trivial": split_success(ok, direct), "detour": split_success(ok, ~direct)},
+            "hybrid_by_kind": {"trivial": split_success(hok, direct), "detour": split_success(hok, ~direct)},
+            "detour_cost_ratio_vs_expert": {
+                ename: stats((cost / np.where(ec > 0, ec, np.nan))[ok & ~direct]) for ename, ec in expert_costs.items()},
         }
     return out
 
 
-def figures(out_fig: Path, scenes_ds, q, finals, names, nd, sc, extra_paths=None) -> dict:
+def figures(out_fig: Path, scenes_ds, q, finals, names, nd, sc, direct=None) -> dict:
     """Example environments of the family, and each model's paths on the same scenes."""
     import matplotlib
 
@@ -131,11 +137,12 @@ def figures(out_fig: Path, scenes_ds, q, finals, names, nd, sc, extra_paths=None
     recs = [scenes_ds.env(i) for i in range(min(6, len(scenes_ds)))]
     figs["environments"] = str(render_grid([r.scene for r in recs], out_fig / "environments.png",
                                            paths=[[r.path(0)] for r in recs],
-                                           titles=[f"env {r.index}: {len(r.scene.obstacles)} obstacles, "
-                                                   f"expert path 0" for r in recs]))
-    # a query per unseen environment where every model has a path, else any
+                                           titles=[f"env {r.index}: {sum(o.active for o in r.scene.obstacles)} active "
+                                                   f"obstacles (walls incl.), RRT path 0" for r in recs]))
+    # a detour query (the straight line collides) per unseen environment where every model has a path, else any
     picks, seen = [], set()
-    for i in range(len(q)):
+    order = [i for i in range(len(q)) if direct is None or not direct[i]]
+    for i in order:
         e = int(q.env[i])
         if e in seen:
             continue
@@ -219,7 +226,7 @@ def train_all(args, sc, out, names, enc, timings, results, results_path) -> int:
     """Train every model (at most --epochs-per-call epochs each); 0 when all are finished, 3 when not."""
     finished = True
     for name in names:
-        finished &= train_stage(enc[name], out / f"model_{name}", sc["model"] + ["progress=false"], sc["epochs"],
+        finished &= train_stage(enc[name], out / f"model_{name}", sc["model"] + ["progress=false"] + (["keep_checkpoints=1"] if args.epochs_per_call else []), sc["epochs"],
                                 args.epochs_per_call, timings, name)
     results["timings"] = timings.data
     write_json(results_path, results)
@@ -239,7 +246,7 @@ def main(argv=None) -> int:
                     help="train at most this many epochs per model in this call, then exit (0: all); rerun to go on")
     ap.add_argument("--unicycle", action="store_true", help="also the kinodynamic (unicycle expert) variant")
     ap.add_argument("--probe", action="store_true", help="measure the experts at full-scale settings")
-    ap.add_argument("--only", choices=["generate", "train", "eval"], help="stop after this stage")
+    ap.add_argument("--only", choices=["generate", "encode", "train"], help="stop after this stage")
     args = ap.parse_args(argv)
     sc = SCALES[args.scale]
     out = Path(args.out)
@@ -269,9 +276,14 @@ def main(argv=None) -> int:
         return 0
     dstats = {}
     for name in names:
+        cache = out / f"stats_{name}.json"
+        if cache.exists():
+            dstats[name] = read_json(cache)
+            continue
         t = time.perf_counter()
         dstats[name] = dataset_statistics(out / f"data_{name}", sc["stats_paths"])
         timings.add(f"stats/{name}", time.perf_counter() - t)
+        write_json(cache, dstats[name])
     results["datasets"] = {n: {k: v for k, v in s.items() if not k.endswith("_values")} for n, s in dstats.items()}
     fig_dir.mkdir(parents=True, exist_ok=True)
     results.setdefault("figures", {})["distributions"] = plot_distributions(fig_dir, dstats)
@@ -281,6 +293,9 @@ def main(argv=None) -> int:
                                  unseen_envs=sc["unseen"], cloud_points=sc["cloud_points"],
                                  val_fraction=0.1, test_fraction=0.1)
 
+    if args.only == "encode":
+        write_json(results_path, results)
+        return 0
     # 4: training (chunked)
     rc = train_all(args, sc, out, names, enc, timings, results, results_path)
     if rc != 0 or args.only == "train":
@@ -292,15 +307,17 @@ def main(argv=None) -> int:
     report, q, finals, nd = evaluate_models(models, enc["RRT"], "test_unseen", cfg, cache=out / "eval_geometric.pkl",
                                             timings=timings, key="eval/geometric")
     expert_costs = {n: expert_costs_for(q, enc[n], "test_unseen") for n in EXPERTS}
+    direct = direct_free(nd, q)
     results["eval"] = {"queries": len(q), "environments": report["environments"], "split": "test_unseen",
                        "config": report["config"], "device": report["device"],
                        "expert_cost": {n: stats(c) for n, c in expert_costs.items()},
                        "query_match": {n: int(np.isfinite(c).sum()) for n, c in expert_costs.items()},
-                       "models": summarize(report, q, expert_costs)}
+                       "trivial_queries": int(direct.sum()),
+                       "models": summarize(report, q, expert_costs, direct)}
     write_json(out / "eval_geometric.json", report)
     from mjxplan.dataset import Dataset
 
-    figs, picks = figures(fig_dir, Dataset.open(out / "data_RRT"), q, finals, list(EXPERTS), nd, sc)
+    figs, picks = figures(fig_dir, Dataset.open(out / "data_RRT"), q, finals, list(EXPERTS), nd, sc, direct)
     results["figures"].update(figs)
 
     if args.unicycle:
@@ -309,7 +326,8 @@ def main(argv=None) -> int:
                                                 timings=timings, key="eval/unicycle")
         results["eval_unicycle"] = {"queries": len(qu), "environments": rep_u["environments"],
                                     "expert_cost": stats(qu.expert_cost),
-                                    "models": summarize(rep_u, qu, {"unicycle": qu.expert_cost})}
+                                    "models": summarize(rep_u, qu, {"unicycle": qu.expert_cost},
+                                                        direct_free(ndu, qu))}
         write_json(out / "eval_unicycle.json", rep_u)
         from mjxplan.render import render_grid
 
@@ -318,7 +336,7 @@ def main(argv=None) -> int:
         results["figures"]["unicycle"] = str(render_grid(
             sc_u, fig_dir / "unicycle_paths.png", cols=len(k),
             paths=[[qu.expert[i]] + ([fin_u["unicycle"][i]] if fin_u["unicycle"][i] is not None else []) for i in k],
-            titles=[f"unseen env {int(qu.split.env_index[qu.env[i]])}: expert (blue), MPNet (orange)" for i in k]))
+            titles=[f"unseen env {int(qu.split.env_index[qu.env[i]])}: expert blue, MPNet orange" for i in k]))
 
     # 6: Kautham taskfiles of a few model paths
     from mjxplan.codecs import decode
@@ -336,8 +354,10 @@ def main(argv=None) -> int:
     if args.probe:
         t = time.perf_counter()
         results["full_scale_estimate"] = probe(out, sc, args.workers or __import__("os").cpu_count(), timings)
-        timings.add("probe", time.perf_counter() - t)
+        timings.set("probe", time.perf_counter() - t)
     results["timings"] = timings.data
+    results["figures"] = {k: rel(v) for k, v in results["figures"].items()}
+    results["taskfiles"] = [rel(t) for t in results["taskfiles"]]
     write_json(results_path, results)
     log(f"all stages done; results {results_path}")
     return 0
