@@ -311,3 +311,24 @@ def test_incremental_keeps_the_planner(se2, name):
     assert e.planner is planner  # the same tree/roadmap object across queries
     assert a.solved and b.solved and dense_ok(checker, a.path) and dense_ok(checker, b.path)
     assert np.allclose(b.path[0], GOAL) and np.allclose(b.path[-1], START)
+
+
+def test_automatic_clearance_keeps_paths_free_at_a_finer_resolution():
+    """Planned at resolution 0.01 with the automatic clearance, paths pass a check at 0.002."""
+    from mjxplan.queries import sample_query
+    from mjxplan.scenes import make_family
+
+    scene = make_family("cleaning_robot", seats_min=10, seats_max=10).sample(2)
+    checker = Checker(scene, backend="cpu")
+    fine = []
+    for clearance in (-1.0, 0.0):
+        expert = make_expert(checker, ExpertConfig(resolution=0.01, clearance=clearance))
+        rng = np.random.default_rng(0)
+        ok = []
+        for i in range(60):
+            r = expert.solve(*sample_query(checker, rng, 3.0), seed=i)
+            if r.solved:
+                ok.append(checker.paths_valid(r.path[None], [len(r.path)], 0.002)[0])
+        fine.append(np.mean(ok))
+    assert fine[1] < 0.9  # without clearance many paths clip seats between checked states
+    assert fine[0] >= 0.95  # the rest come from tight queries planned with a smaller clearance

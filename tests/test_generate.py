@@ -232,8 +232,10 @@ def test_planner_failures_are_retried_and_counted(tmp_path):
 
 
 def test_dense_recheck_failures_are_counted_and_never_stored(tmp_path, capsys):
-    # a coarse planner resolution lets motions clip seats between checked states; the dense re-check catches them
+    # a coarse planner resolution without clearance lets motions clip seats between checked states;
+    # the dense re-check catches them
     ds = mjxplan.generate(load_config(None, ["envs=2", "paths_per_env=6", "workers=2", "expert.resolution=0.05",
+                                             "expert.clearance=0",
                                              "recheck_resolution=0.002", "scene.seats_min=10", "seed=2"]),
                           out=tmp_path / "r", progress=True)
     c = ds.manifest["counts"]

@@ -61,15 +61,23 @@ def auto_clearance(checker: Checker, resolution: float) -> float:
     return 0.5 * delta
 
 
+FALLBACK_FRACTIONS = (0.25, 0.0625, 0.0)
+
+
 class ClearanceExpert:
-    """An expert planning on an inflated robot, with a plain fallback for tight queries."""
+    """An expert planning on an inflated robot, with smaller clearances for tight queries."""
 
     def __init__(self, checker: Checker, config, clearance: float, make):
         self.checker, self.config, self.clearance = checker, config, clearance
-        inflated = Checker(checker.scene, margin=checker.margin + clearance, backend="cpu")
         self._make = make
-        self.primary = make(inflated, config)
-        self._fallback = None
+        self.primary = self._expert(clearance)
+        self._fallbacks: dict[float, object] = {}
+
+    def _expert(self, clearance: float):
+        if clearance <= 0:
+            return self._make(self.checker, self.config)
+        inflated = Checker(self.checker.scene, margin=self.checker.margin + clearance, backend="cpu")
+        return self._make(inflated, self.config)
 
     def __getattr__(self, attr):  # planner, spec, space, ...: those of the planning expert
         if attr == "primary":
@@ -78,14 +86,17 @@ class ClearanceExpert:
 
     def solve(self, start, goal, seed: int = 0) -> PlanResult:
         r = self.primary.solve(start, goal, seed)
-        self.checker.checks += r.checks
-        if r.status in ("invalid_start", "invalid_goal"):
-            if self._fallback is None:
-                self._fallback = self._make(self.checker, self.config)
-            r = self._fallback.solve(start, goal, seed)
+        checks = r.checks
+        for f in FALLBACK_FRACTIONS:
+            if r.status not in ("invalid_start", "invalid_goal"):
+                break
+            if f not in self._fallbacks:
+                self._fallbacks[f] = self._expert(f * self.clearance)
+            r = self._fallbacks[f].solve(start, goal, seed)
+            checks += r.checks
+        self.checker.checks += checks
         return r
 
     def close(self) -> None:
-        for e in (self.primary, self._fallback):
-            if e is not None:
-                e.close()
+        for e in (self.primary, *self._fallbacks.values()):
+            e.close()
