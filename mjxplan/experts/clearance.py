@@ -13,6 +13,9 @@ Largest point motion per step of length s (distance of the space):
   SE2 (|dxy| + 0.5|dyaw|), SE3 (|dxyz| + acos|<q1,q2>| = half the angle)
                       s * max(1, 2 r)        r: robot radius about its origin
   joint space         s * sqrt(n) * r        r: reach from the base
+
+capped at half a resolution step of the workspace diagonal, where rotation
+dominates (the bound then holds for the translation part only).
 """
 from __future__ import annotations
 
@@ -58,7 +61,10 @@ def auto_clearance(checker: Checker, resolution: float) -> float:
         delta = step * max(1.0, 2.0 * r)
     else:
         delta = step * math.sqrt(space.dim) * r
-    return 0.5 * delta
+    # OMPL's distance adds radians to lengths: where rotation dominates a step (a large robot,
+    # an arm) the bound above is far too conservative; cap it at one step of the workspace diagonal
+    diag = float(np.linalg.norm(np.subtract(checker.scene.bounds_high, checker.scene.bounds_low)))
+    return 0.5 * min(delta, resolution * diag)
 
 
 FALLBACK_FRACTIONS = (0.25, 0.0625, 0.0)
