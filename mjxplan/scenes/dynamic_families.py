@@ -19,7 +19,7 @@ import numpy as np
 from ..scene import Obstacle, Query, Robot, Scene, box, yaw_quat
 from ..spaces import Space
 from . import register_family
-from .families import CleaningRobot
+from .families import CleaningRobot, floor_seats, walled_room
 
 
 def _p(default, help: str):
@@ -54,29 +54,6 @@ class CleaningRobotUnicycle(CleaningRobot):
                      meta=meta)
 
 
-def _room(L: float, t: float = 0.1, h: float = 0.3) -> list[Obstacle]:
-    return [
-        Obstacle("wall_south", (box((L / 2 + t, t / 2, h)),), pos=(L / 2, -t / 2, h)),
-        Obstacle("wall_north", (box((L / 2 + t, t / 2, h)),), pos=(L / 2, L + t / 2, h)),
-        Obstacle("wall_west", (box((t / 2, L / 2, h)),), pos=(-t / 2, L / 2, h)),
-        Obstacle("wall_east", (box((t / 2, L / 2, h)),), pos=(L + t / 2, L / 2, h)),
-    ]
-
-
-def _seats(rng, L, n_max, n, size, keep_clear=(), clear=0.0):
-    """n_max seat slots (the first n active), away from the `keep_clear` points."""
-    s = size / 2
-    seats = []
-    for i in range(n_max):
-        for _ in range(100):
-            x, y = rng.uniform(1.0, L - 1.0, 2)
-            if all(np.hypot(x - px, y - py) > clear for px, py in keep_clear):
-                break
-        seats.append(Obstacle(f"seat{i}", (box((s, s, s)),), pos=(x, y, s),
-                              quat=yaw_quat(rng.uniform(-np.pi, np.pi)), active=i < n))
-    return seats
-
-
 @register_family("car")
 @dataclass(frozen=True)
 class CarAmongSeats:
@@ -103,7 +80,7 @@ class CarAmongSeats:
         rng = np.random.default_rng(seed)
         L = self.room
         n = int(rng.integers(self.seats_min, self.seats_max + 1))
-        obstacles = _room(L) + _seats(rng, L, self.seats_max, n, self.seat_size)
+        obstacles = walled_room(L) + floor_seats(rng, L, self.seats_max, n, self.seat_size)
         # the body's origin is the rear axle (the kinematic car turns about it)
         wb = 0.75 * self.car_length
         robot = Robot("car", geoms=(box((self.car_length / 2, self.car_width / 2, 0.1), pos=(wb / 2, 0, 0)),),
@@ -156,7 +133,7 @@ class Push:
         n = int(rng.integers(self.seats_min, self.seats_max + 1))
         clear = 0.5 + self.seat_size
         keep = [(bx, by), tuple(start), tuple(goal), tuple((np.array([bx, by]) + goal) / 2)]
-        obstacles = _room(L) + _seats(rng, L, self.seats_max, n, self.seat_size, keep, clear)
+        obstacles = walled_room(L) + floor_seats(rng, L, self.seats_max, n, self.seat_size, keep, clear)
         obstacles.append(Obstacle("box", (box((b, b, b)),), pos=(bx, by, b), quat=yaw_quat(heading),
                                   movable=True, mass=self.box_mass, friction=self.box_friction))
         robot = Robot("cleaner", geoms=(box((self.robot_length / 2, self.robot_width / 2, 0.1)),), mobile="SE2",

@@ -24,6 +24,30 @@ def _check_positive(family, *names):
             raise ValueError(f"scene family {family.family_name!r}: {n} must be positive, got {getattr(family, n)}")
 
 
+def walled_room(L: float, t: float = 0.1, h: float = 0.3) -> list[Obstacle]:
+    """Four walls of thickness t and half height h around the square [0, L]^2."""
+    return [
+        Obstacle("wall_south", (box((L / 2 + t, t / 2, h)),), pos=(L / 2, -t / 2, h)),
+        Obstacle("wall_north", (box((L / 2 + t, t / 2, h)),), pos=(L / 2, L + t / 2, h)),
+        Obstacle("wall_west", (box((t / 2, L / 2, h)),), pos=(-t / 2, L / 2, h)),
+        Obstacle("wall_east", (box((t / 2, L / 2, h)),), pos=(L + t / 2, L / 2, h)),
+    ]
+
+
+def floor_seats(rng, L: float, n_max: int, n: int, size: float, keep_clear=(), clear: float = 0.0):
+    """n_max square seat slots with random yaw (the first n active), away from the `keep_clear` points."""
+    s = size / 2
+    seats = []
+    for i in range(n_max):
+        for _ in range(100):
+            x, y = rng.uniform(1.0, L - 1.0, 2)
+            if all(np.hypot(x - px, y - py) > clear for px, py in keep_clear):
+                break
+        seats.append(Obstacle(f"seat{i}", (box((s, s, s)),), pos=(x, y, s),
+                              quat=yaw_quat(rng.uniform(-np.pi, np.pi)), active=i < n))
+    return seats
+
+
 @register_family("cleaning_robot")
 @dataclass(frozen=True)
 class CleaningRobot:
@@ -45,24 +69,13 @@ class CleaningRobot:
 
     def sample(self, seed: int) -> Scene:
         rng = np.random.default_rng(seed)
-        L, t, h = self.room, self.wall_thickness, 0.3
-        walls = [
-            Obstacle("wall_south", (box((L / 2 + t, t / 2, h)),), pos=(L / 2, -t / 2, h)),
-            Obstacle("wall_north", (box((L / 2 + t, t / 2, h)),), pos=(L / 2, L + t / 2, h)),
-            Obstacle("wall_west", (box((t / 2, L / 2, h)),), pos=(-t / 2, L / 2, h)),
-            Obstacle("wall_east", (box((t / 2, L / 2, h)),), pos=(L + t / 2, L / 2, h)),
-        ]
+        L, t = self.room, self.wall_thickness
         n = int(rng.integers(self.seats_min, self.seats_max + 1))
-        s = self.seat_size / 2
-        seats = []
-        for i in range(self.seats_max):
-            x, y = rng.uniform(1.0, L - 1.0, 2)
-            yaw = rng.uniform(-np.pi, np.pi)
-            seats.append(Obstacle(f"seat{i}", (box((s, s, s)),), pos=(x, y, s), quat=yaw_quat(yaw), active=i < n))
+        obstacles = walled_room(L, t) + floor_seats(rng, L, self.seats_max, n, self.seat_size)
         robot = Robot("cleaner", geoms=(box((self.robot_length / 2, self.robot_width / 2, 0.1)),), mobile="SE2",
                       base_pos=(0, 0, 0.1))
         space = Space("SE2", (0.0, 0.0), (L, L))
-        return Scene(f"cleaning_robot_{seed}", robot, walls + seats, space, (-t, -t, 0.0), (L + t, L + t, 1.0),
+        return Scene(f"cleaning_robot_{seed}", robot, obstacles, space, (-t, -t, 0.0), (L + t, L + t, 1.0),
                      meta=_meta(self, seed))
 
 
