@@ -385,7 +385,7 @@ class PhysicsPropagator(Propagator):
         u = np.broadcast_to(np.asarray(u, dtype=float), (len(x), self.control_dim))
         ctrl = self.world.ctrl(u)
         subs = self._substeps_rollout(x, ctrl) if self.backend == "rollout" else self._substeps_cpu(x, ctrl)
-        K, S = len(x), self.substeps
+        K = len(x)
         check = subs if check_end else subs[:, :-1]
         ok = np.all(np.isfinite(subs[:, -1]), axis=-1)
         if check.shape[1]:

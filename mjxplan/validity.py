@@ -19,7 +19,6 @@ of the space's extent, as OMPL's `setStateValidityCheckingResolution`.
 from __future__ import annotations
 
 import logging
-import os
 import warnings
 from typing import NamedTuple
 
@@ -501,7 +500,3 @@ class BatchChecker:
     def valid_jax(self, env, q):
         """The jitted core on device arrays (no padding, no host transfer): bool[B]."""
         return self._fn(self.fields, env, q)
-
-
-def silence_jax_cpu_warnings() -> None:
-    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")

@@ -29,7 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from experiments.common import (Timings, dataset_statistics, direct_free, encode_stage,  # noqa: E402
-                                evaluate_models, expert_costs_for, generate_stage, log, machine, path_cost,
+                                evaluate_models, expert_costs_for, generate_stage, log, machine,
                                 read_json, rel, split_success, stats, train_stage, write_json)
 
 HERE = Path(__file__).resolve().parent

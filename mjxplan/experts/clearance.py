@@ -37,7 +37,7 @@ def robot_radius(checker: Checker) -> float:
     if not len(geoms):
         return 0.0
     if checker.scene.robot.mobile == "fixed":
-        origin = d.xpos[m.body(f"r0__base").id] if _has_body(m, "r0__base") else d.xpos[m.geom_bodyid[geoms[0]]]
+        origin = d.xpos[m.body("r0__base").id] if _has_body(m, "r0__base") else d.xpos[m.geom_bodyid[geoms[0]]]
     else:
         origin = d.xpos[m.body("r0__carrier").id] if _has_body(m, "r0__carrier") else d.xpos[m.geom_bodyid[geoms[0]]]
     return float(np.max(np.linalg.norm(d.geom_xpos[geoms] - origin, axis=1) + m.geom_rbound[geoms]))

@@ -719,7 +719,7 @@ def verify_records(records, config, *, tolerance: float | None = None, backend: 
     from ..physics import replay_family
 
     S = max(r.paths.shape[1] for r in records) - 1
-    x0, ctrl, steps, env, owner = [], [], [], [], []
+    x0, ctrl, steps, env = [], [], [], []
     settings = settings_from_config(cfg)
     for i, r in enumerate(records):
         ex = r.extra
