@@ -12,24 +12,14 @@ and a query whose goal x, y is where the box must go.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..scene import Obstacle, Query, Robot, Scene, box, yaw_quat
 from ..spaces import Space
 from . import register_family
-from .families import CleaningRobot, floor_seats, walled_room
-
-
-def _p(default, help: str):
-    return field(default=default, metadata={"help": help})
-
-
-def _positive(family, *names):
-    for n in names:
-        if not getattr(family, n) > 0:
-            raise ValueError(f"scene family {family.family_name!r}: {n} must be positive, got {getattr(family, n)}")
+from .families import CleaningRobot, check_positive, family_meta, floor_seats, param, walled_room
 
 
 @register_family("cleaning_robot_unicycle")
@@ -37,17 +27,17 @@ def _positive(family, *names):
 class CleaningRobotUnicycle(CleaningRobot):
     """cleaning_robot whose base is a unicycle: controls (v, omega) within bounds."""
 
-    speed: float = _p(1.0, "largest forward speed (m/s)")
-    turn: float = _p(1.0, "largest yaw rate (rad/s)")
-    forward_only: bool = _p(False, "no driving backwards")
+    speed: float = param(1.0, "largest forward speed (m/s)")
+    turn: float = param(1.0, "largest yaw rate (rad/s)")
+    forward_only: bool = param(False, "no driving backwards")
 
     def __post_init__(self):
         super().__post_init__()
-        _positive(self, "speed", "turn")
+        check_positive(self, "speed", "turn")
 
     def sample(self, seed: int) -> Scene:
         sc = CleaningRobot.sample(self, seed)
-        meta = {"family": self.family_name, "params": asdict(self), "seed": int(seed),
+        meta = {**family_meta(self, seed),
                 "control": {"model": "unicycle", "speed": self.speed, "turn": self.turn,
                             "forward_only": self.forward_only}}
         return Scene(f"{self.family_name}_{seed}", sc.robot, sc.obstacles, sc.space, sc.bounds_low, sc.bounds_high,
@@ -59,18 +49,18 @@ class CleaningRobotUnicycle(CleaningRobot):
 class CarAmongSeats:
     """A car-like robot (kinematic car, bounded steering) in a walled room among floor seats."""
 
-    room: float = _p(10.0, "side of the square room (m)")
-    seats_min: int = _p(4, "fewest floor seats")
-    seats_max: int = _p(10, "most floor seats (slots are padded to this)")
-    seat_size: float = _p(0.5, "side of a square seat (m)")
-    car_length: float = _p(0.8, "car body length (m); the wheelbase is 0.75 of it")
-    car_width: float = _p(0.4, "car body width (m)")
-    speed: float = _p(1.0, "largest speed (m/s)")
-    steer: float = _p(0.6, "largest steering angle (rad)")
-    forward_only: bool = _p(True, "the car only drives forwards")
+    room: float = param(10.0, "side of the square room (m)")
+    seats_min: int = param(4, "fewest floor seats")
+    seats_max: int = param(10, "most floor seats (slots are padded to this)")
+    seat_size: float = param(0.5, "side of a square seat (m)")
+    car_length: float = param(0.8, "car body length (m); the wheelbase is 0.75 of it")
+    car_width: float = param(0.4, "car body width (m)")
+    speed: float = param(1.0, "largest speed (m/s)")
+    steer: float = param(0.6, "largest steering angle (rad)")
+    forward_only: bool = param(True, "the car only drives forwards")
 
     def __post_init__(self):
-        _positive(self, "room", "seat_size", "car_length", "car_width", "speed", "steer")
+        check_positive(self, "room", "seat_size", "car_length", "car_width", "speed", "steer")
         if not 0 <= self.seats_min <= self.seats_max:
             raise ValueError(f"scene family 'car': need 0 <= seats_min <= seats_max, got {self.seats_min}, {self.seats_max}")
         if self.steer >= np.pi / 2:
@@ -85,7 +75,7 @@ class CarAmongSeats:
         wb = 0.75 * self.car_length
         robot = Robot("car", geoms=(box((self.car_length / 2, self.car_width / 2, 0.1), pos=(wb / 2, 0, 0)),),
                       mobile="SE2", base_pos=(0, 0, 0.1))
-        meta = {"family": self.family_name, "params": asdict(self), "seed": int(seed),
+        meta = {**family_meta(self, seed),
                 "control": {"model": "car", "car_length": wb, "speed": self.speed, "turn": self.steer,
                             "forward_only": self.forward_only}}
         return Scene(f"car_{seed}", robot, obstacles, Space("SE2", (0.0, 0.0), (L, L)), (-0.1, -0.1, 0.0),
@@ -97,21 +87,21 @@ class CarAmongSeats:
 class Push:
     """The cleaning robot pushing a box (a free body with mass and friction) to a goal among seats."""
 
-    room: float = _p(6.0, "side of the square room (m)")
-    seats_min: int = _p(2, "fewest floor seats")
-    seats_max: int = _p(6, "most floor seats (slots are padded to this)")
-    seat_size: float = _p(0.5, "side of a square seat (m)")
-    robot_length: float = _p(0.6, "robot length along its heading (m)")
-    robot_width: float = _p(0.4, "robot width (m)")
-    box_size: float = _p(0.4, "side of the pushed box (m)")
-    box_mass: float = _p(1.0, "mass of the box (kg)")
-    box_friction: float = _p(0.5, "friction coefficient of the box")
-    push_distance: float = _p(1.0, "how far the query's goal lies beyond the box (m)")
-    speed: float = _p(0.5, "largest forward speed (m/s)")
-    turn: float = _p(1.0, "largest yaw rate (rad/s)")
+    room: float = param(6.0, "side of the square room (m)")
+    seats_min: int = param(2, "fewest floor seats")
+    seats_max: int = param(6, "most floor seats (slots are padded to this)")
+    seat_size: float = param(0.5, "side of a square seat (m)")
+    robot_length: float = param(0.6, "robot length along its heading (m)")
+    robot_width: float = param(0.4, "robot width (m)")
+    box_size: float = param(0.4, "side of the pushed box (m)")
+    box_mass: float = param(1.0, "mass of the box (kg)")
+    box_friction: float = param(0.5, "friction coefficient of the box")
+    push_distance: float = param(1.0, "how far the query's goal lies beyond the box (m)")
+    speed: float = param(0.5, "largest forward speed (m/s)")
+    turn: float = param(1.0, "largest yaw rate (rad/s)")
 
     def __post_init__(self):
-        _positive(self, "room", "seat_size", "robot_length", "robot_width", "box_size", "box_mass",
+        check_positive(self, "room", "seat_size", "robot_length", "robot_width", "box_size", "box_mass",
                   "push_distance", "speed", "turn")
         if self.box_friction < 0:
             raise ValueError("scene family 'push': box_friction must be >= 0")
@@ -138,7 +128,7 @@ class Push:
                                   movable=True, mass=self.box_mass, friction=self.box_friction))
         robot = Robot("cleaner", geoms=(box((self.robot_length / 2, self.robot_width / 2, 0.1)),), mobile="SE2",
                       base_pos=(0, 0, 0.1))
-        meta = {"family": self.family_name, "params": asdict(self), "seed": int(seed),
+        meta = {**family_meta(self, seed),
                 "control": {"model": "physics", "speed": self.speed, "turn": self.turn, "forward_only": False,
                             "goal": "object:box"},
                 "physics": {"goal": "object:box", "drive": "unicycle"}}

@@ -10,17 +10,17 @@ from ..spaces import Space
 from . import register_family
 
 
-def _p(default, help: str):
+def param(default, help: str):
     return field(default=default, metadata={"help": help})
 
 
-def _meta(family, seed: int) -> dict:
+def family_meta(family, seed: int) -> dict:
     return {"family": family.family_name, "params": asdict(family), "seed": int(seed)}
 
 
-def _check_positive(family, *names):
+def check_positive(family, *names):
     for n in names:
-        if getattr(family, n) <= 0:
+        if not getattr(family, n) > 0:  # NaN fails too
             raise ValueError(f"scene family {family.family_name!r}: {n} must be positive, got {getattr(family, n)}")
 
 
@@ -53,16 +53,16 @@ def floor_seats(rng, L: float, n_max: int, n: int, size: float, keep_clear=(), c
 class CleaningRobot:
     """The seed study: an SE2 box robot in a walled room among floor seats."""
 
-    room: float = _p(10.0, "side of the square room (m)")
-    seats_min: int = _p(4, "fewest floor seats")
-    seats_max: int = _p(10, "most floor seats (obstacle slots are padded to this)")
-    seat_size: float = _p(0.5, "side of a square seat (m)")
-    robot_length: float = _p(0.6, "robot length along its heading (m)")
-    robot_width: float = _p(0.4, "robot width (m)")
-    wall_thickness: float = _p(0.1, "wall thickness (m)")
+    room: float = param(10.0, "side of the square room (m)")
+    seats_min: int = param(4, "fewest floor seats")
+    seats_max: int = param(10, "most floor seats (obstacle slots are padded to this)")
+    seat_size: float = param(0.5, "side of a square seat (m)")
+    robot_length: float = param(0.6, "robot length along its heading (m)")
+    robot_width: float = param(0.4, "robot width (m)")
+    wall_thickness: float = param(0.1, "wall thickness (m)")
 
     def __post_init__(self):
-        _check_positive(self, "room", "seat_size", "robot_length", "robot_width", "wall_thickness")
+        check_positive(self, "room", "seat_size", "robot_length", "robot_width", "wall_thickness")
         if not 0 <= self.seats_min <= self.seats_max:
             raise ValueError(f"scene family 'cleaning_robot': need 0 <= seats_min <= seats_max, "
                              f"got {self.seats_min}, {self.seats_max}")
@@ -76,7 +76,7 @@ class CleaningRobot:
                       base_pos=(0, 0, 0.1))
         space = Space("SE2", (0.0, 0.0), (L, L))
         return Scene(f"cleaning_robot_{seed}", robot, obstacles, space, (-t, -t, 0.0), (L + t, L + t, 1.0),
-                     meta=_meta(self, seed))
+                     meta=family_meta(self, seed))
 
 
 def _s2d_centres() -> np.ndarray:
@@ -94,13 +94,13 @@ def _point_robot(dim: int, radius: float) -> Robot:
 class Simple2D:
     """MPNet's simple 2D: a point among 7 blocks at 7 of 20 candidate centres."""
 
-    size: float = _p(40.0, "side of the square workspace centred at the origin")
-    blocks: int = _p(7, "number of blocks")
-    block_size: float = _p(5.0, "side of a square block")
-    robot_radius: float = _p(0.01, "radius of the point robot (a tiny sphere)")
+    size: float = param(40.0, "side of the square workspace centred at the origin")
+    blocks: int = param(7, "number of blocks")
+    block_size: float = param(5.0, "side of a square block")
+    robot_radius: float = param(0.01, "radius of the point robot (a tiny sphere)")
 
     def __post_init__(self):
-        _check_positive(self, "size", "block_size", "robot_radius")
+        check_positive(self, "size", "block_size", "robot_radius")
         if not 0 <= self.blocks <= 20:
             raise ValueError(f"scene family 's2d': blocks must be in 0..20, got {self.blocks}")
 
@@ -113,7 +113,7 @@ class Simple2D:
         h = self.size / 2
         space = Space("Rn", (-h, -h), (h, h), ("x", "y"))
         return Scene(f"s2d_{seed}", _point_robot(2, self.robot_radius), obstacles, space, (-h, -h, -1.0),
-                     (h, h, 1.0), meta={**_meta(self, seed), "centres": pick.tolist()})
+                     (h, h, 1.0), meta={**family_meta(self, seed), "centres": pick.tolist()})
 
 
 @register_family("c3d")
@@ -121,14 +121,14 @@ class Simple2D:
 class Complex3D:
     """MPNet's complex 3D: a point among boxes of mixed sizes at random positions."""
 
-    size: float = _p(40.0, "side of the cubic workspace centred at the origin")
-    boxes: int = _p(10, "number of boxes")
-    half_min: float = _p(1.5, "smallest half extent of a box")
-    half_max: float = _p(5.0, "largest half extent of a box")
-    robot_radius: float = _p(0.01, "radius of the point robot (a tiny sphere)")
+    size: float = param(40.0, "side of the cubic workspace centred at the origin")
+    boxes: int = param(10, "number of boxes")
+    half_min: float = param(1.5, "smallest half extent of a box")
+    half_max: float = param(5.0, "largest half extent of a box")
+    robot_radius: float = param(0.01, "radius of the point robot (a tiny sphere)")
 
     def __post_init__(self):
-        _check_positive(self, "size", "boxes", "half_min", "robot_radius")
+        check_positive(self, "size", "boxes", "half_min", "robot_radius")
         if self.half_max < self.half_min:
             raise ValueError("scene family 'c3d': half_max must be >= half_min")
 
@@ -142,7 +142,7 @@ class Complex3D:
             obstacles.append(Obstacle(f"box{i}", (box(half),), pos=pos))
         space = Space("Rn", (-h,) * 3, (h,) * 3, ("x", "y", "z"))
         return Scene(f"c3d_{seed}", _point_robot(3, self.robot_radius), obstacles, space, (-h,) * 3, (h,) * 3,
-                     meta=_meta(self, seed))
+                     meta=family_meta(self, seed))
 
 
 @register_family("rigid2d")
@@ -150,15 +150,15 @@ class Complex3D:
 class Rigid2D:
     """An SE2 rigid body (L-shape or bar) among 7 blocks, like MPNet's rigid-body case."""
 
-    size: float = _p(40.0, "side of the square workspace centred at the origin")
-    blocks: int = _p(7, "number of blocks (at candidate centres, as s2d)")
-    block_size: float = _p(5.0, "side of a square block")
-    shape: str = _p("L", "robot shape: 'L' or 'bar'")
-    arm: float = _p(4.0, "length of the bar / of each arm of the L")
-    thickness: float = _p(1.0, "thickness of the robot")
+    size: float = param(40.0, "side of the square workspace centred at the origin")
+    blocks: int = param(7, "number of blocks (at candidate centres, as s2d)")
+    block_size: float = param(5.0, "side of a square block")
+    shape: str = param("L", "robot shape: 'L' or 'bar'")
+    arm: float = param(4.0, "length of the bar / of each arm of the L")
+    thickness: float = param(1.0, "thickness of the robot")
 
     def __post_init__(self):
-        _check_positive(self, "size", "block_size", "arm", "thickness")
+        check_positive(self, "size", "block_size", "arm", "thickness")
         if self.shape not in ("L", "bar"):
             raise ValueError(f"scene family 'rigid2d': shape must be 'L' or 'bar', got {self.shape!r}")
 
@@ -171,4 +171,4 @@ class Rigid2D:
         robot = Robot(f"rigid_{self.shape}", geoms=tuple(geoms), mobile="SE2")
         h = self.size / 2
         return Scene(f"rigid2d_{seed}", robot, base.obstacles, Space("SE2", (-h, -h), (h, h)), base.bounds_low,
-                     base.bounds_high, meta={**_meta(self, seed), "centres": base.meta["centres"]})
+                     base.bounds_high, meta={**family_meta(self, seed), "centres": base.meta["centres"]})
