@@ -46,7 +46,9 @@ def bench_training(a) -> dict:
     space = Space("Rn", (-20.0,) * a.dim, (20.0,) * a.dim)
     encoder = "end_to_end" if a.end_to_end else "cae"
     spec = ModelSpec(mc, space.to_dict(), a.dim, a.cloud_points, (-20.0,) * a.dim, (20.0,) * a.dim, encoder)
-    cfg = TrainConfig(data="synthetic", model=mc, batch_size=a.batch, encoder=encoder)
+    cfg = TrainConfig(data="synthetic", model=mc, batch_size=a.batch, encoder=encoder, rng=a.rng, unroll=a.unroll,
+                      flat_optimizer=a.flat_optimizer,
+                      xla_options=dict(o.split("=", 1) for o in a.xla_option))
     graphs, params = split_model(spec)
     nb = a.pairs // a.batch
     tx = make_optimizer(cfg, make_schedule(cfg, nb, a.epochs))
@@ -62,7 +64,7 @@ def bench_training(a) -> dict:
     else:
         data["latents"] = jnp.asarray(rng.normal(size=(a.envs, spec.latent)), jnp.float32)
     opt = tx.init(trainable)
-    key = jax.random.key(0)
+    key = jax.random.key(0, impl=a.rng)
     t0 = time.perf_counter()
     trainable, opt, loss = trainer.epoch(trainable, opt, frozen, data, nb, a.batch, key)
     float(loss)
@@ -74,7 +76,8 @@ def bench_training(a) -> dict:
         float(loss)
         times.append(time.perf_counter() - t0)
     ours = nb * a.batch / min(times)
-    out = {"pairs": a.pairs, "batch": a.batch, "steps_per_epoch": nb, "encoder": encoder,
+    out = {"pairs": a.pairs, "batch": a.batch, "steps_per_epoch": nb, "encoder": encoder, "rng": a.rng,
+           "unroll": a.unroll, "flat_optimizer": a.flat_optimizer, "xla_flags": os.environ.get("XLA_FLAGS", ""), "xla_options": cfg.xla_options,
            "pnet_params": count_params(params["pnet"]), "first_epoch_seconds_with_compile": compile_s,
            "epoch_seconds": times, "jax_samples_per_second": ours}
     if a.no_torch:
@@ -120,28 +123,34 @@ def _model_and_data(a, work: Path):
     return load_model(work / "ckpt"), NativeData.open(native), info
 
 
+def random_queries(scenes, n: int, seed: int = 0):
+    """n random queries with valid start and goal (MPNet's test queries): env rows, starts, goals."""
+    from mjxplan.validity import Checker
+
+    rng = np.random.default_rng(seed)
+    cpu = [Checker(s, backend="cpu") for s in scenes]
+    env, starts, goals = [], [], []
+    while len(env) < n:
+        e = int(rng.integers(len(scenes)))
+        q = scenes[e].space.sample(rng, 2)
+        if cpu[e].valid_one(q[0]) and cpu[e].valid_one(q[1]):
+            env.append(e)
+            starts.append(q[0])
+            goals.append(q[1])
+    return np.array(env), np.array(starts), np.array(goals)
+
+
 def bench_planning(a) -> dict:
     from mjxplan import config as cfglib
     from mjxplan.networks.config import PlannerConfig
     from mjxplan.networks.planner import NeuralPlanner
-    from mjxplan.validity import Checker
 
     with tempfile.TemporaryDirectory() as tmp:
         model, data, made = _model_and_data(a, Path(tmp))
         split = data.split(a.split)
         scenes = data.scenes(split.env_index)
         pc = cfglib.apply_overrides(PlannerConfig(), a.planner)
-        rng = np.random.default_rng(0)
-        cpu = [Checker(s, backend="cpu") for s in scenes]
-        env, starts, goals = [], [], []
-        while len(env) < a.queries:  # random valid queries, as in MPNet's tests
-            e = int(rng.integers(len(scenes)))
-            q = scenes[e].space.sample(rng, 2)
-            if cpu[e].valid_one(q[0]) and cpu[e].valid_one(q[1]):
-                env.append(e)
-                starts.append(q[0])
-                goals.append(q[1])
-        env, starts, goals = np.array(env), np.array(starts), np.array(goals)
+        env, starts, goals = random_queries(scenes, a.queries)
         out = {"queries": a.queries, "split": split.name, "environments": len(scenes),
                "planner": cfglib.to_dict(pc), "model": str(model.path) if a.model else made}
         rates = {}
@@ -180,6 +189,10 @@ def main(argv=None) -> dict:
     p.add_argument("--envs", type=int, default=100, help="environments (clouds) of the training pairs")
     p.add_argument("--batch", type=int, default=100, help="training batch (MPNet: 100)")
     p.add_argument("--epochs", type=int, default=3, help="timed training epochs")
+    p.add_argument("--rng", default="threefry2x32", help="TrainConfig.rng: PRNG of shuffling and dropout")
+    p.add_argument("--unroll", type=int, default=1, help="TrainConfig.unroll: steps per scan iteration")
+    p.add_argument("--flat-optimizer", action="store_true", help="TrainConfig.flat_optimizer (optax.flatten)")
+    p.add_argument("--xla-option", nargs="*", default=[], help="TrainConfig.xla_options as KEY=VALUE")
     p.add_argument("--torch-epochs", type=int, default=1, help="timed epochs of the PyTorch baseline")
     p.add_argument("--torch-timeout", type=float, default=1800)
     p.add_argument("--no-torch", action="store_true")

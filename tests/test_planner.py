@@ -99,6 +99,23 @@ def test_free_space_gives_the_straight_line(setup):
     np.testing.assert_allclose(r.cost, np.linalg.norm(goals - starts, axis=1), rtol=1e-5)
 
 
+def test_compile_settings_keep_the_plans(setup):
+    import dataclasses
+
+    queries = ([0, 0, 0], [(-15, -15), (-15, 15), (12, -10)], [(15, 15), (15, -15), (-12, 10)])
+    base = setup.hand.plan(*queries)
+    tuned = NeuralPlanner(setup.model, setup.scenes, np.zeros((2, 30, 2), np.float32),
+                          dataclasses.replace(CFG, xla_options={"xla_backend_optimization_level": 1},
+                                              fusion_barrier=True))
+    r = tuned.plan(*queries)  # another compilation, the same plans
+    np.testing.assert_array_equal(r.success, base.success)
+    np.testing.assert_allclose(r.cost, base.cost, rtol=1e-4)
+    bad = NeuralPlanner(setup.model, setup.scenes, np.zeros((2, 30, 2), np.float32),
+                        dataclasses.replace(CFG, xla_options={"xla_no_such_option": 1}))
+    with pytest.raises(Exception, match="xla_no_such_option"):
+        bad.plan(*queries)
+
+
 def test_invalid_query_is_reported(setup):
     r = setup.hand.plan([0, 0], [(0, 0), (-10, 0)], [(10, 10), (1, 1)])
     assert not r.success.any() and [CAUSES[c] for c in r.cause] == ["invalid_query", "invalid_query"]

@@ -76,6 +76,26 @@ def test_optimizers_and_schedules(native, tmp_path):
     assert lrs[1] == pytest.approx(lrs[0] * 0.5)  # step decay of 0.5 per epoch
 
 
+def test_unrolled_scan_flat_optimizer_and_rbg_generator(native, tmp_path):
+    base = train(tiny_train_config(native, epochs=3), tmp_path / "u1")
+    # unrolling changes the loop and flattening the optimizer's layout, not the steps: the same losses and weights
+    for name, over in (("u4", {"unroll": 4}), ("flat", {"flat_optimizer": True})):
+        other = train(tiny_train_config(native, epochs=3, **over), tmp_path / name)
+        np.testing.assert_allclose([h["train_loss"] for h in other.history], [h["train_loss"] for h in base.history],
+                                   rtol=1e-5)
+        for a, b in zip(leaves(load_model(tmp_path / "u1").params), leaves(load_model(tmp_path / name).params)):
+            np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6)
+    r1 = train(tiny_train_config(native, epochs=3, rng="rbg"), tmp_path / "r1")
+    r2 = train(tiny_train_config(native, epochs=3, rng="rbg"), tmp_path / "r2")
+    l1, l2 = [h["train_loss"] for h in r1.history], [h["train_loss"] for h in r2.history]
+    assert l1 == l2 and all(np.isfinite(l1))  # reproducible on one backend
+    assert l1 != [h["train_loss"] for h in base.history]  # other random streams than threefry's
+    with pytest.raises(ValueError, match="rng"):
+        tiny_train_config(native, rng="philox")
+    with pytest.raises(ValueError, match="unroll"):
+        tiny_train_config(native, unroll=0)
+
+
 def test_resume_after_sigkill_matches_uninterrupted(native, tmp_path):
     epochs = 30
     args = TINY + [f"epochs={epochs}", "checkpoint_every=1", "keep_checkpoints=2", "plot_every=1000", "seed=3"]

@@ -1,6 +1,7 @@
 """MPNet's simple 2D benchmark (s2d) with MPNet's protocol, beside the classical planners on our machine.
 
     python experiments/mpnet_s2d/run.py --scale cpu --out runs/s2d
+    python experiments/mpnet_s2d/run.py --scale mid --out runs/s2d_mid --workers 2   # ~1.7 h on 2 cores
     python experiments/mpnet_s2d/run.py --scale full --out runs/s2d_full --epochs-per-call 20   # chunked
 
 Protocol (Qureshi et al.): train on 100 environments, a seen test on held-out paths
@@ -45,6 +46,13 @@ SCALES = {
     "cpu": {"train_envs": 100, "unseen": 10, "paths": 60, "iterations": 1000, "epochs": 80, "model": [],
             "cloud_points": 1400, "max_queries": 0, "latency": 50, "classical": 100, "classical_time": 5.0, "classical_expert": 50, "classical_expert_time": 2.0,
             "steps": 80, "hybrid_time": 1.0},
+    # between the two: 400 paths per environment (44 k paths: about an hour of generation on 2 cores),
+    # 40 epochs on the same CPU (31 min); 30 replanning attempts, chosen on the val split (neural
+    # success 94.6% at 10, 97.5% at 30, 97.7% at 50 with a third of the throughput)
+    "mid": {"train_envs": 100, "unseen": 10, "paths": 400, "iterations": 1000, "epochs": 40,
+            "model": ["checkpoint_every=10"],
+            "cloud_points": 1400, "max_queries": 2000, "latency": 100, "classical": 50, "classical_time": 5.0, "classical_expert": 50, "classical_expert_time": 2.0,
+            "steps": 80, "hybrid_time": 1.0, "attempts": 30},
     # MPNet's: 4000 paths per training environment (the unseen ones need only a few hundred, but one
     # generation run gives every environment the same count)
     "full": {"train_envs": 100, "unseen": 10, "paths": 4000, "iterations": 1000, "epochs": 400, "model": [],
@@ -66,7 +74,7 @@ def eval_config(sc: dict):
 
     return cfglib.apply_overrides(EvalConfig(), [
         f"max_queries={sc['max_queries']}", f"latency_queries={sc['latency']}", "examples=0",
-        f"planner.steps={sc['steps']}", "planner.expert.planner=RRTConnect",
+        f"planner.steps={sc['steps']}", f"planner.attempts={sc.get('attempts', 10)}", "planner.expert.planner=RRTConnect",
         f"planner.expert.time_limit={sc['hybrid_time']}"])
 
 

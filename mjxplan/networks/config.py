@@ -15,6 +15,7 @@ ACTIVATIONS = ("prelu", "relu", "elu", "tanh", "gelu", "selu")
 ENCODERS = ("end_to_end", "cae")
 OPTIMIZERS = ("adagrad", "adam", "adamw", "sgd")
 SCHEDULES = ("constant", "cosine", "exponential", "step")
+RNGS = ("threefry2x32", "rbg")
 
 
 def _f(default, help: str):
@@ -66,6 +67,13 @@ class TrainConfig:
     batch_size: int = _f(100, "pairs per step (MPNet: 100)")
     epochs: int = _f(100, "training epochs of PNet")
     seed: int = _f(0, "seed of initialisation, shuffling and dropout")
+    rng: str = _f("threefry2x32", "PRNG of shuffling and dropout: 'threefry2x32' (JAX's default, the same numbers on every "
+                              "backend) or 'rbg' (XLA's generator: cheaper on GPUs, numbers differ per backend)")
+    unroll: int = _f(1, "training steps per iteration of the epoch's scan (fewer loop trips on a GPU)")
+    xla_options: dict = _f({}, "XLA compiler options of the jitted epoch, e.g. "
+                               "{\"xla_gpu_enable_command_buffer\": \"FUSION,CUBLAS,WHILE\"} (CUDA graphs)")
+    flat_optimizer: bool = _f(False, "update all parameters as one flat vector (optax.flatten): fewer, larger GPU "
+                                     "kernels per step")
     reverse_pairs: bool = _f(False, "also train on every path reversed (goal-side tree of the planner)")
     cae_epochs: int = _f(50, "contractive-autoencoder pretraining epochs (encoder=cae)")
     cae_lambda: float = _f(1e-3, "CAE weight penalty on the encoder's last layer (MPNet: 1e-3)")
@@ -80,10 +88,10 @@ class TrainConfig:
 
     def __post_init__(self):
         for name, valid in (("encoder", ENCODERS), ("optimizer", OPTIMIZERS), ("cae_optimizer", OPTIMIZERS),
-                            ("lr_schedule", SCHEDULES)):
+                            ("lr_schedule", SCHEDULES), ("rng", RNGS)):
             if getattr(self, name) not in valid:
                 raise ValueError(f"{name} {getattr(self, name)!r}; valid: {', '.join(valid)}")
-        for name in ("batch_size", "checkpoint_every", "keep_checkpoints", "plot_every", "cae_batch_size"):
+        for name in ("batch_size", "checkpoint_every", "keep_checkpoints", "plot_every", "cae_batch_size", "unroll"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.epochs < 0 or self.cae_epochs < 0:
@@ -114,6 +122,11 @@ class PlannerConfig:
     hybrid: bool = _f(True, "join the segments the network cannot with the expert planner")
     expert: ExpertConfig = _f(ExpertConfig(time_limit=1.0), "expert for hybrid mode")
     verify: bool = _f(True, "re-check returned paths densely with the CPU checker (float64)")
+    fusion_barrier: bool = _f(False, "optimization barriers around each collision check: XLA then compiles the "
+                                     "checker apart from the planner's state machine (a candidate fix of slow GPU "
+                                     "compilation; results are unchanged)")
+    xla_options: dict = _f({}, "XLA compiler options of the jitted planners, e.g. "
+                               "{\"xla_llvm_disable_expensive_passes\": true} (faster GPU compilation)")
 
     def __post_init__(self):
         for name in ("steps", "replan_steps", "chunk", "batch"):

@@ -44,8 +44,11 @@ def _compiled(model, check_fn, config: PlannerConfig):
     key = (json.dumps(model.spec.to_dict(), sort_keys=True), id(check_fn), json.dumps(traced, sort_keys=True))
     if key not in _PLANNERS:
         core = Core(model, check_fn, config)
-        _PLANNERS[key] = (core, {"vmap": jax.jit(core.plan_many, static_argnames=("lanes", "tail")),
-                                 "map": jax.jit(core.plan_seq)}, jax.jit(core.plan_one))
+        opts = dict(config.xla_options) or None
+        _PLANNERS[key] = (core, {"vmap": jax.jit(core.plan_many, static_argnames=("lanes", "tail"),
+                                                 compiler_options=opts),
+                                 "map": jax.jit(core.plan_seq, compiler_options=opts)},
+                          jax.jit(core.plan_one, compiler_options=opts))
     return _PLANNERS[key]
 
 

@@ -68,7 +68,7 @@ def make_optimizer(cfg: TrainConfig, schedule) -> optax.GradientTransformation:
         opt = optax.sgd(schedule)
     if cfg.grad_clip > 0:
         opt = optax.chain(optax.clip_by_global_norm(cfg.grad_clip), opt)
-    return opt
+    return optax.flatten(opt) if cfg.flat_optimizer else opt
 
 
 # -- device data ----------------------------------------------------------------
@@ -100,7 +100,8 @@ class Trainer:
     def __init__(self, spec: ModelSpec, graphs: dict, cfg: TrainConfig, tx):
         self.spec, self.graphs, self.cfg, self.tx = spec, graphs, cfg, tx
         self.end_to_end = cfg.encoder == "end_to_end"
-        self.epoch = jax.jit(self._epoch, static_argnums=(4, 5), donate_argnums=(0, 1))
+        self.epoch = jax.jit(self._epoch, static_argnums=(4, 5), donate_argnums=(0, 1),
+                             compiler_options=dict(cfg.xla_options) or None)
         self.val = jax.jit(self._val_loss)
 
     def _apply(self, name, p, x, key=None):
@@ -132,7 +133,8 @@ class Trainer:
             updates, opt_state = self.tx.update(grads, opt_state, trainable)
             return (optax.apply_updates(trainable, updates), opt_state), loss
 
-        (trainable, opt_state), losses = jax.lax.scan(step, (trainable, opt_state), (batches, jnp.arange(nb)))
+        (trainable, opt_state), losses = jax.lax.scan(step, (trainable, opt_state), (batches, jnp.arange(nb)),
+                                                      unroll=min(self.cfg.unroll, max(nb, 1)))
         return trainable, opt_state, jnp.mean(losses)
 
     def _val_loss(self, params, data):
@@ -266,7 +268,7 @@ def train(config: TrainConfig, workdir, progress: bool | None = None) -> TrainRe
         dev_val = data_for(pairs_on_device(val, spec, False), params) if val is not None and val.num_pairs else None
         trainable = {k: params[k] for k in names}
         frozen = {k: v for k, v in params.items() if k not in names}
-        key = jax.random.key(config.seed)
+        key = jax.random.key(config.seed, impl=config.rng)
         task = bar.add_task("training", total=config.epochs, completed=start - 1)
         rate = float("nan")
         for epoch in range(start, config.epochs + 1):
