@@ -201,11 +201,8 @@ class Core:
         di = s.dc * C + ar
         states = jnp.where(drop, s.path[jnp.minimum(di, K - 1)], mstates)
         inside = jnp.where(drop, di < s.L, k <= s.mn)
-        if self.cfg.fusion_barrier:
-            states = jax.lax.optimization_barrier(states)
-        raw = self.check_fn(fields, jnp.full(C, s.env, jnp.int32), states)
-        if self.cfg.fusion_barrier:
-            raw = jax.lax.optimization_barrier(raw)
+        fence = jax.lax.optimization_barrier if self.cfg.fusion_barrier else (lambda x: x)
+        raw = fence(self.check_fn(fields, jnp.full(C, s.env, jnp.int32), fence(states)))
         checks = s.checks + jnp.where(s.phase != DONE, jnp.sum(inside, dtype=jnp.int32), 0)
         mok = s.mok & jnp.all(raw | ~inside)
         mdone = ~mok | (s.mr + 1 >= rounds)
