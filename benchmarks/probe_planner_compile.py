@@ -56,8 +56,8 @@ def one_variant(a) -> dict:
     print(json.dumps(out), flush=True)  # survives a time-out of the timed runs
     with open(a.lock, "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        times = [planner.plan(env, starts, goals).seconds for _ in range(a.repeats)]
-        r = planner.plan(env, starts, goals)
+        runs = [planner.plan(env, starts, goals) for _ in range(a.repeats)]
+    times, r = [x.seconds for x in runs], runs[-1]
     out.update(queries=a.queries, seconds=times, queries_per_second=a.queries / min(times),
                neural_success=float(r.success.mean()), causes=r.causes(), steps_mean=float(r.steps.mean()))
     return out
@@ -77,6 +77,8 @@ def main(argv=None) -> dict:
     p.add_argument("--variant", help=argparse.SUPPRESS)  # worker mode
     p.add_argument("--lock", help=argparse.SUPPRESS)
     a = p.parse_args(argv)
+    if a.repeats < 1:
+        p.error("--repeats must be at least 1")
     if a.variant:
         print(json.dumps(one_variant(a)), flush=True)
         return {}
