@@ -12,8 +12,8 @@ of the setter (`delay_cc`); the value type comes from the setter's signature.
 """
 from __future__ import annotations
 
+import inspect
 import math
-
 import re
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -31,6 +31,18 @@ class PlannerInfo:
     reproducible: bool = True  # same seed -> same path (with an iteration budget when optimizing)
     exclude: tuple[str, ...] = ()  # setters that exist but refuse to work
     note: str = ""
+    impl: str = ""  # "module:Class" of our own implementation (an ob.Planner subclass); empty: the wheel's class
+
+    def planner_class(self):
+        """The class to construct with a SpaceInformation: the wheel's, or ours for planners it lacks."""
+        if not self.impl:
+            from ompl import geometric as og
+
+            return getattr(og, self.name)
+        import importlib
+
+        module, _, cls = self.impl.partition(":")
+        return getattr(importlib.import_module(module), cls)
 
 
 # Every geometric planner the ompl 2.0.1 wheel exposes (checked: each constructs and solves).
@@ -213,25 +225,38 @@ def resolve_planner(name: str) -> str:
 @lru_cache(maxsize=None)
 def planner_spec(name: str) -> PlannerSpec:
     """Planner info and parameters, discovered from the wheel's setters."""
-    from ompl import geometric as og
-
     info = PLANNERS[resolve_planner(name)]
-    cls = getattr(og, info.name)
+    cls = info.planner_class()
     params, aliases = {}, {}
     for attr in sorted(dir(cls)):
         if not attr.startswith("set") or attr[3:] in _NOT_PARAMS:
             continue
-        m = re.search(r"\(self, \w+: (bool|int|float)\) -> None", getattr(cls, attr).__doc__ or "")
-        if m is None:
+        kind = _setter_type(getattr(cls, attr))
+        if kind is None:
             continue
         suffix = attr[3:]
         primary = OMPL_NAMES.get(suffix, _snake(suffix))
         if primary in info.exclude:
             continue
-        params[primary] = Param(primary, attr, _TYPES[m.group(1)])
+        params[primary] = Param(primary, attr, _TYPES[kind])
         aliases[primary] = primary
         aliases[_snake(suffix)] = primary
     return PlannerSpec(info, params, aliases)
+
+
+def _setter_type(method) -> str | None:
+    """"bool", "int" or "float" for a one-argument setter: from the wheel's nanobind signature, or from the
+    annotation of one of our own planners' Python setters."""
+    m = re.search(r"\(self, \w+: (bool|int|float)\) -> None", getattr(method, "__doc__", None) or "")
+    if m is not None:
+        return m.group(1)
+    if inspect.isfunction(method):
+        args = list(inspect.signature(method).parameters.values())[1:]
+        if len(args) == 1:
+            ann = args[0].annotation
+            ann = getattr(ann, "__name__", ann)
+            return ann if ann in _TYPES else None
+    return None
 
 
 def planner_params(name: str) -> tuple[str, ...]:
