@@ -69,6 +69,18 @@ def test_same_bytes_again_and_after_resume(ref, tmp_path):
     assert {p.name: sha256(p) for p in (other / "shards").glob("*.npz")} == before
 
 
+@pytest.mark.slow
+def test_host_pool_gives_the_same_bytes(ref, tmp_path, monkeypatch):
+    """Query sampling and the re-check on a pool of spawned processes (as off the CPU backend): the run's
+    typed config travels to them and the shards are those of the in-process run."""
+    out, _ = ref
+    monkeypatch.setenv("MJXPLAN_ROADMAP_POOL", "1")
+    other = tmp_path / "pool"
+    run(other, ["workers=2"])
+    assert {p.name: sha256(p) for p in (other / "shards").glob("*.npz")} == \
+        {p.name: sha256(p) for p in (out / "shards").glob("*.npz")}
+
+
 @pytest.mark.parametrize("key,value,words", [("roadmap.n", 0, "roadmap.n"), ("roadmap.k", -1, "roadmap.k"),
                                              ("roadmap.sampler", "sobol", "roadmap.sampler"),
                                              ("roadmap.envs_per_batch", 0, "roadmap.envs_per_batch")])

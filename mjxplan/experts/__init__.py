@@ -56,7 +56,7 @@ register_kind(ExpertKind(
     help="kinodynamic/physics planners on a robot model (control.*); auto picks it for families that carry one"))
 register_kind(ExpertKind(
     name="roadmap", config=roadmap.RoadmapConfig, factory=roadmap.batch_only, needs="checker", settings="roadmap",
-    configure=lambda scene, settings: roadmap.roadmap_config({"roadmap": settings}), label=lambda c: roadmap.PLANNER,
+    configure=lambda scene, settings: roadmap.roadmap_config(settings), label=lambda c: roadmap.PLANNER,
     recheck=_straight_recheck, handles=roadmap.plans, planners=lambda: (roadmap.PLANNER,), executor="roadmap",
     help="batched PRM* roadmaps answering all queries of many environments at once (roadmap.*; JAX)"))
 register_wrapper("clearance", with_clearance, kinds=("geometric",))

@@ -64,10 +64,11 @@ def validate_roadmap(cfg: RoadmapConfig) -> None:
         raise UserError(f"config key 'roadmap.checker': {cfg.checker!r} is not one of auto, {', '.join(CHECKERS)}")
 
 
-def roadmap_config(rcfg: dict) -> RoadmapConfig:
+def roadmap_config(settings: dict | None) -> RoadmapConfig:
+    """The typed settings of a config's `roadmap` section (checked)."""
     from .. import config as cfglib
 
-    settings = {k: v for k, v in (rcfg.get("roadmap") or {}).items() if k != "backend"}  # backend: resolve's record
+    settings = {k: v for k, v in (settings or {}).items() if k != "backend"}  # backend: resolve's record
     cfg = cfglib.from_dict(RoadmapConfig, settings, prefix="roadmap.")
     validate_roadmap(cfg)
     return cfg

@@ -283,7 +283,7 @@ def validate(cfg: GenerateConfig) -> None:
     if cfg.expert_kind == "roadmap" or cfg.roadmap:
         from ..experts.roadmap import roadmap_config
 
-        roadmap_config({"roadmap": cfg.roadmap})
+        roadmap_config(cfg.roadmap)
     # the planner's name and parameters are checked by make_expert in the pre-flight (run.preflight)
     if cfg.encoder != "none":
         from ..codecs import get_encoder
@@ -352,7 +352,7 @@ def resolve(cfg: GenerateConfig, workers: int | None = None) -> ResolvedConfig:
     if cfg.expert_kind == "roadmap":  # typed settings in full, and the backend that makes the bytes
         from ..experts.roadmap import backend, roadmap_config
 
-        values["roadmap"] = {**cfglib.to_dict(roadmap_config({"roadmap": cfg.roadmap})), "backend": backend()}
+        values["roadmap"] = {**cfglib.to_dict(roadmap_config(cfg.roadmap)), "backend": backend()}
     return ResolvedConfig(family=family_of(cfg), **values)
 
 

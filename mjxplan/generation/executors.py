@@ -231,7 +231,7 @@ class LocalPool:
 def _roadmap(rcfg: ResolvedConfig, workers: int):
     from .roadmap import RoadmapExecutor  # JAX: only for roadmap runs
 
-    return RoadmapExecutor(rcfg.to_json())
+    return RoadmapExecutor(rcfg)
 
 
 EXECUTORS: dict[str, Callable[[ResolvedConfig, int], Executor]] = {"local": LocalPool, "roadmap": _roadmap}

@@ -29,6 +29,7 @@ import numpy as np
 from ..errors import UserError
 from ..experts import roadmap_graph as rg
 from ..experts.roadmap import CHECKERS, PLANNER, RoadmapConfig, auto_checker, backend, refuse_control, roadmap_config
+from .config import ResolvedConfig
 from .roadmap_host import host_pool, host_queries, host_recheck, pool_call
 
 ROADMAP, SHORTCUT = 4, 5  # spawn_key roots beside seeds' ENV, QUERY, PLAN, PREFLIGHT
@@ -50,22 +51,22 @@ class _Env:
 class RoadmapBatch:
     """Plans all queries of a group of environments; `run()` returns plan_environment-style results."""
 
-    def __init__(self, rcfg: dict, envs: list[int], cfg: RoadmapConfig | None = None, pool=None):
-        from .roadmap_host import build_scene
+    def __init__(self, rcfg: ResolvedConfig, envs: list[int], cfg: RoadmapConfig | None = None, pool=None):
         from ..collision.checker import Checker
         from ..experts.clearance import auto_clearance
+        from .environment import build_scene
 
         self.rcfg, self.envs, self.pool = rcfg, list(envs), pool
-        self.cfg = cfg or roadmap_config(rcfg)
-        self.res = float(rcfg["expert"]["resolution"])
-        self.recheck_res = float(rcfg["recheck_resolution"])
-        self.margin = float(rcfg["margin"])
+        self.cfg = cfg or roadmap_config(rcfg.roadmap)
+        self.res = float(rcfg.expert.resolution)
+        self.recheck_res = float(rcfg.recheck_resolution)
+        self.margin = float(rcfg.margin)
         scenes = [build_scene(rcfg, e) for e in self.envs]
         for s in scenes:
-            refuse_control(s, rcfg["scene"]["family"])
+            refuse_control(s, rcfg.family.family_name)
         self.space = scenes[0].space
         checkers = [Checker(s, margin=self.margin, backend="cpu") for s in scenes]
-        clear = float(rcfg["expert"].get("clearance", -1.0))
+        clear = float(rcfg.expert.clearance)
         clear = auto_clearance(checkers[0], self.res) if clear < 0 else clear
         plan = [Checker(s, margin=self.margin + clear, backend="cpu") if clear > 0 else c
                 for s, c in zip(scenes, checkers)]
@@ -98,7 +99,7 @@ class RoadmapBatch:
         from .seeds import seed_sequence as _seq
 
         t0 = time.perf_counter()
-        n, seed = self.cfg.n, self.rcfg["seed"]
+        n, seed = self.cfg.n, self.rcfg.seed
         rngs = [np.random.default_rng(_seq(seed, ROADMAP, e.env)) for e in self.E]
         got = [[] for _ in self.E]
         for _ in range(64):  # draw until n valid states per environment
@@ -296,7 +297,7 @@ class RoadmapBatch:
             status = ["exact" if p is not None else None for p in paths]
             miss = [q for q, p in enumerate(paths) if p is None]
             if miss and self.cfg.grow:
-                rng = np.random.default_rng(_seq(self.rcfg["seed"], ROADMAP, e.env, 1, queries[i][miss[0]][0],
+                rng = np.random.default_rng(_seq(self.rcfg.seed, ROADMAP, e.env, 1, queries[i][miss[0]][0],
                                                  queries[i][miss[0]][1]))
                 self._grow(e, np.concatenate([starts[i][miss], goals[i][miss]]), rng)
                 sub = [[queries[i][q] for q in miss] if f is e else [] for f in self.E]
@@ -317,13 +318,13 @@ class RoadmapBatch:
 
         e = self.E[i]
         if not hasattr(e, "expert"):
-            ex = self.rcfg["expert"]
+            ex = self.rcfg.expert
             cfg = ExpertConfig(planner=self.cfg.fallback_planner, iterations=self.cfg.fallback_iterations,
-                               time_limit=max(float(ex["time_limit"]), 60.0), simplify=bool(ex["simplify"]),
-                               resolution=self.res, clearance=float(ex.get("clearance", -1.0)))
+                               time_limit=max(float(ex.time_limit), 60.0), simplify=bool(ex.simplify),
+                               resolution=self.res, clearance=float(ex.clearance))
             e.expert = make_expert(e.checker, cfg)
         e.fallbacks += 1
-        return e.expert.solve(query[2], query[3], seed=plan_seed(self.rcfg["seed"], e.env, query[0], query[1]))
+        return e.expert.solve(query[2], query[3], seed=plan_seed(self.rcfg.seed, e.env, query[0], query[1]))
 
     # -- the whole group ------------------------------------------------------------------
     def run(self, progress=None) -> list[dict]:
@@ -334,7 +335,7 @@ class RoadmapBatch:
 
         t_all = time.perf_counter()
         rc = self.rcfg
-        seed, P, retries = rc["seed"], rc["paths_per_env"], rc["retries"]
+        seed, P, retries = rc.seed, rc.paths_per_env, rc.retries
         self.build()
         t0 = time.perf_counter()
         stored: list[dict] = [{} for _ in self.E]  # query j -> (path, meta)
@@ -438,15 +439,15 @@ def groups(envs: int, todo: list[int], per_batch: int) -> list[list[int]]:
     return [out[g] for g in sorted(out)]
 
 
-def plan_group(rcfg: dict, envs: list[int], progress=None, pool=None) -> list[dict]:
+def plan_group(rcfg: ResolvedConfig, envs: list[int], progress=None, pool=None) -> list[dict]:
     """plan_environment's results for a group of environments, planned on one batch of roadmaps.
 
     The group is always padded to its full fixed width (repeating its first environment),
     so an environment's arrays have the same batch shapes on a fresh and on a resumed run.
     """
-    cfg = roadmap_config(rcfg)
+    cfg = roadmap_config(rcfg.roadmap)
     g = envs[0] // cfg.envs_per_batch
-    full = [e for e in range(g * cfg.envs_per_batch, min(rcfg["envs"], (g + 1) * cfg.envs_per_batch))]
+    full = [e for e in range(g * cfg.envs_per_batch, min(rcfg.envs, (g + 1) * cfg.envs_per_batch))]
     batch = RoadmapBatch(rcfg, full, cfg, pool)
     results = batch.run(progress)
     return [r for r in results if r["env"] in set(envs)]
@@ -457,16 +458,16 @@ class RoadmapExecutor:
 
     name = "roadmap"
 
-    def __init__(self, rcfg: dict):
+    def __init__(self, rcfg: ResolvedConfig):
         self.rcfg = rcfg
         self.workers = 1
 
     def run(self, envs):
-        cfg = roadmap_config(self.rcfg)
+        cfg = roadmap_config(self.rcfg.roadmap)
         pool = host_pool(self.rcfg)
         yield ("ready", None)
         try:
-            for group in groups(self.rcfg["envs"], list(envs), cfg.envs_per_batch):
+            for group in groups(self.rcfg.envs, list(envs), cfg.envs_per_batch):
                 events: list = []
                 results = plan_group(self.rcfg, group, pool=pool,
                                      progress=lambda e, n, f, g=set(group), ev=events:

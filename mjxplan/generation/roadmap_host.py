@@ -10,40 +10,34 @@ import json
 
 import numpy as np
 
+from ..caching import LRU
 from ..experts.roadmap import backend
-
-
-
+from .config import ResolvedConfig
 
 
 # -- host work (query sampling, dense re-check): in this process or a pool of CPU processes --------
 
-_HOST: dict = {}  # env -> (scene, checker) of this process (the pool's workers keep theirs)
+_HOST = LRU(64)  # (run, env) -> the CPU checker of this process (the pool's workers keep theirs)
 
 
-def _host_checker(rcfg: dict, env: int):
-    import json
-
+def _host_checker(rcfg: ResolvedConfig, env: int):
     from ..collision.checker import Checker
+    from .environment import build_scene
 
-    key = (json.dumps(rcfg["scene"], sort_keys=True), rcfg["seed"], rcfg["margin"], env)
-    if key not in _HOST:
-        if len(_HOST) > 64:
-            _HOST.clear()
-        _HOST[key] = Checker(build_scene(rcfg, env), margin=rcfg["margin"], backend="cpu")
-    return _HOST[key]
+    key = (json.dumps(rcfg.identity(), sort_keys=True), env)
+    return _HOST.get(key, lambda: Checker(build_scene(rcfg, env), margin=rcfg.margin, backend="cpu"))
 
 
-def host_queries(rcfg: dict, env: int, pending: list[tuple[int, int]], checker=None) -> list[tuple]:
+def host_queries(rcfg: ResolvedConfig, env: int, pending: list[tuple[int, int]], checker=None) -> list[tuple]:
     """(j, attempt, start, goal) of each pending query, drawn as plan_environment draws them."""
     from .queries import sample_query
     from .seeds import query_rng
 
     c = checker or _host_checker(rcfg, env)
-    return [(j, a, *sample_query(c, query_rng(rcfg["seed"], env, j, a), rcfg["min_distance"])) for j, a in pending]
+    return [(j, a, *sample_query(c, query_rng(rcfg.seed, env, j, a), rcfg.min_distance)) for j, a in pending]
 
 
-def host_recheck(rcfg: dict, env: int, paths: list[np.ndarray], checker=None) -> np.ndarray:
+def host_recheck(rcfg: ResolvedConfig, env: int, paths: list[np.ndarray], checker=None) -> np.ndarray:
     """The dense re-check of plan_environment, for a batch of paths of one environment."""
     if not paths:
         return np.zeros(0, dtype=bool)
@@ -52,7 +46,7 @@ def host_recheck(rcfg: dict, env: int, paths: list[np.ndarray], checker=None) ->
     pad = np.zeros((len(paths), L.max(), paths[0].shape[1]))
     for r, p in enumerate(paths):
         pad[r, : L[r]] = p
-    return c.paths_valid(pad, L, resolution=rcfg["recheck_resolution"])
+    return c.paths_valid(pad, L, resolution=rcfg.recheck_resolution)
 
 
 def _pool_init():
@@ -66,7 +60,7 @@ def pool_call(args):
     return fn(rcfg, env, arg)
 
 
-def host_pool(rcfg: dict):
+def host_pool(rcfg: ResolvedConfig):
     """A process pool for the host work, or None (on the CPU backend the main process does it;
     MJXPLAN_ROADMAP_POOL=1 forces the pool there, for tests)."""
     import multiprocessing as mp
@@ -74,21 +68,6 @@ def host_pool(rcfg: dict):
     from concurrent.futures import ProcessPoolExecutor
 
     forced = os.environ.get("MJXPLAN_ROADMAP_POOL") == "1"
-    if (backend() == "cpu" and not forced) or rcfg.get("workers", 1) <= 1:
+    if (backend() == "cpu" and not forced) or rcfg.workers <= 1:
         return None
-    return ProcessPoolExecutor(rcfg["workers"], mp_context=mp.get_context("spawn"), initializer=_pool_init)
-
-
-_RESOLVED: dict = {}
-
-
-def build_scene(rcfg: dict, env: int):
-    """Environment `env` of a run given as its resolved config's JSON form (the roadmap passes that around)."""
-    from .config import ResolvedConfig
-    from .environment import build_scene as build
-
-    key = json.dumps(rcfg, sort_keys=True)
-    if key not in _RESOLVED:
-        _RESOLVED.clear()  # one run at a time
-        _RESOLVED[key] = ResolvedConfig.from_json(rcfg)
-    return build(_RESOLVED[key], env)
+    return ProcessPoolExecutor(rcfg.workers, mp_context=mp.get_context("spawn"), initializer=_pool_init)
