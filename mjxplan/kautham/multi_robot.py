@@ -10,16 +10,19 @@ articulated MJCF robot under a fixed root body:
 * a rigid robot whose base moves (R2, R3, SE2): a carrier body with slide
   joints along world x, y[, z] and, for SE2, a hinge about world z, holding
   the robot's geoms in its fixed orientation;
-* a mobile manipulator (an R2/SE2 base whose controls also move joints):
-  the carrier with the arm's model on it, base coordinates first, then the
-  planned joints.
+* a free-flying (SE3) base: slides along the world axes its controls move,
+  then hinges yaw, pitch, roll (world orientation of the robot's frame,
+  `se3_base`), holding the robot;
+* a mobile manipulator (an R2/SE2/R3/SE3 base whose controls also move
+  joints): the carrier with the arm's model on it, base coordinates first,
+  then the planned joints.
 
 The planning space is Rn over all parts in Kautham's robot order (per robot:
-x, y[, z][, yaw] then its planned joints; a yaw is bounded by what the
-controls reach, so it needs no wrapping). Robot-robot contacts are checked
-with robot-obstacle ones (the compound robot has self-collision on; MuJoCo
-skips parent-child pairs, i.e. a link and the link it hangs from). SE3 bases
-here are refused: their rotation does not fit a joint chain.
+x, y[, z][, yaw] - or, for SE3, the moved axes of x y z then yaw pitch
+roll - then its planned joints; a planar yaw is bounded by what the controls
+reach, so it needs no wrapping). Robot-robot contacts are checked with
+robot-obstacle ones (the compound robot has self-collision on; MuJoCo skips
+parent-child pairs, i.e. a link and the link it hangs from).
 
 `scene.meta["kautham"]["robots"]` holds every robot's control mapping and
 `["space"] = {"kind": "multi", "parts": [...]}` how each maps into the
@@ -36,6 +39,7 @@ from ..errors import UserError
 from ..rotations import qconj, qmul
 from ..scene import Robot
 from ..spaces import Space
+from . import compound_export, se3_base
 from .controls import Mapping
 from .reading import _compiled, _fixed_joint_values
 from .writing import _cntr_xml, _export_controls, _export_robot, _safe_name
@@ -54,15 +58,22 @@ def _safe(name: str) -> str:
 def part_info(m, info: dict, dofs: list[str], source: str) -> dict:
     """How one robot's parameters become configuration coordinates (JSON-ready)."""
     kind = info["kind"]
-    if kind == "SE3" or info.get("base") == "SE3":
-        raise UserError(f"{source}: a free-flying (SE3) base in a multi-robot or mobile-manipulator problem is "
-                        "not supported; give it fewer rotation controls (planar base) or plan it alone")
     base = info.get("base", kind if kind != "joints" else None)
     joints = list(info.get("joints", [])) if kind in ("joints", "mobile") else []
-    names = list(_SLIDES.get(base, "")) + (["yaw"] if base == "SE2" else [])
+    extra = {}
+    if base == "SE3":
+        extra["slides"] = se3_base.slides(m)
+        names = list(extra["slides"]) + list(se3_base.ROT_NAMES)
+    else:
+        names = list(_SLIDES.get(base, "")) + (["yaw"] if base == "SE2" else [])
     return {"base": base, "joints": joints, "coords": names, "yaw_sign": info.get("yaw_sign", 1.0),
             "yaw_offset": info.get("yaw_offset", 0.0), "tilt": info.get("tilt", [1.0, 0.0, 0.0, 0.0]),
-            "dofs": dofs}
+            "dofs": dofs, **extra}
+
+
+def _slides(part: dict) -> str:
+    """World axes a moving base slides along (an SE3 base: only those its controls move)."""
+    return part.get("slides", _SLIDES.get(part["base"], ""))
 
 
 def build(bodies, maps, infos, roots, cache, source: str, models) -> tuple[Robot, Space, dict]:
@@ -91,8 +102,10 @@ def build(bodies, maps, infos, roots, cache, source: str, models) -> tuple[Robot
         else:
             box_lo, box_hi = m.position_box()
             z0 = box_lo[2] if part["base"] in ("R2", "SE2") else 0.0
-            carrier = top.add_body(name=prefix + "carrier", pos=[0.0, 0.0, float(z0)])
-            for a, ax in zip(_SLIDES[part["base"]], np.eye(3)):
+            still = [0.0 if a in _slides(part) else float(box_lo[i]) for i, a in enumerate("xyz")]
+            carrier = top.add_body(name=prefix + "carrier", pos=still if part["base"] == "SE3" else [0.0, 0.0, float(z0)])
+            for a in _slides(part):
+                ax = np.eye(3)["xyz".index(a)]
                 carrier.add_joint(name=prefix + a, type=J.mjJNT_SLIDE, axis=ax.tolist(), limited=False)
                 i = "xyz".index(a)
                 planned.append(prefix + a)
@@ -106,6 +119,14 @@ def build(bodies, maps, infos, roots, cache, source: str, models) -> tuple[Robot
                 yhi = part["yaw_offset"] + part["yaw_sign"] * 2 * np.pi * hi_p[5]
                 low.append(float(min(ylo, yhi)))
                 high.append(float(max(ylo, yhi)))
+            if part["base"] == "SE3":  # world orientation: hinges about z, then the new y, then the new x
+                bq = [1.0, 0.0, 0.0, 0.0]
+                for rn, axis, rlo, rhi in zip(se3_base.ROT_NAMES, se3_base.ROT_AXES, se3_base.ROT_LOW,
+                                              se3_base.ROT_HIGH):
+                    carrier.add_joint(name=prefix + rn, type=J.mjJNT_HINGE, axis=list(axis), limited=False)
+                    planned.append(prefix + rn)
+                    low.append(float(rlo))
+                    high.append(float(rhi))
             holder = carrier.add_body(name=prefix + "mount", quat=list(bq))
             if arm:
                 rob = models.robot_from_urdf(b.model_path, "fixed", arm, name=b.name, scale=b.scale,
@@ -160,10 +181,12 @@ def _yaw_of(quat, part) -> float:
 
 
 def part_config(part: dict, m, p) -> list[float]:
-    pos, _quat, joints = m.pose(p)
-    out = [float(pos["xyz".index(a)]) for a in _SLIDES.get(part["base"], "")]
+    pos, quat, joints = m.pose(p)
+    out = [float(pos["xyz".index(a)]) for a in (_slides(part) if part["base"] else "")]
     if part["base"] == "SE2":
         out.append(float(part["yaw_offset"] + part["yaw_sign"] * 2 * np.pi * p[5]))
+    elif part["base"] == "SE3":
+        out += [float(v) for v in se3_base.quat_to_euler(quat)]
     out += [float(joints[part["dofs"].index(link) - 6]) for link in part["joints"]]
     return out
 
@@ -199,7 +222,7 @@ def config_to_controls(k: dict, q) -> np.ndarray:
         j = 0
         if part["base"] is not None:
             w = m.position_box()[0].copy()
-            for a in _SLIDES[part["base"]]:
+            for a in _slides(part):
                 w["xyz".index(a)] = qi[j]
                 j += 1
             local = m.R.T @ (w - m.h)
@@ -210,6 +233,10 @@ def config_to_controls(k: dict, q) -> np.ndarray:
                 target[5] = part["yaw_sign"] * (qi[j] - part["yaw_offset"]) / (2 * np.pi)
                 rows[5] = drv[5]
                 j += 1
+            elif part["base"] == "SE3":
+                target[3:6] = se3_base.rotation_params(m, qi[j:j + 3])
+                rows[3:6] = drv[3:6]
+                j += 3
         for link in part["joints"]:
             i = part["dofs"].index(link)
             lo, hi = m.jl[i - 6]
@@ -234,12 +261,15 @@ def _part_pose(part, m, qi):
     pos = pos.copy()
     j = 0
     if part["base"] is not None:
-        for a in _SLIDES[part["base"]]:
+        for a in _slides(part):
             pos["xyz".index(a)] = qi[j]
             j += 1
         if part["base"] == "SE2":
             quat = qmul(axis_angle_quat([0, 0, 1], qi[j]), part["tilt"])
             j += 1
+        elif part["base"] == "SE3":
+            quat = se3_base.euler_to_quat(*qi[j:j + 3])
+            j += 3
     joints = joints.copy()
     for link in part["joints"]:
         joints[part["dofs"].index(link) - 6] = qi[j]
@@ -268,10 +298,12 @@ def conf_to_config(k: dict, c) -> np.ndarray:
         nj = len(part["dofs"]) - 6
         if part["base"] is not None:
             pos, xyzw = c[i:i + 3], c[i + 3:i + 7]
-            q += [float(pos["xyz".index(a)]) for a in _SLIDES[part["base"]]]
+            q += [float(pos["xyz".index(a)]) for a in _slides(part)]
+            quat = np.array([xyzw[3], *xyzw[:3]]) / np.linalg.norm(xyzw)
             if part["base"] == "SE2":
-                quat = np.array([xyzw[3], *xyzw[:3]]) / np.linalg.norm(xyzw)
                 q.append(_yaw_of(quat, part))
+            elif part["base"] == "SE3":
+                q += [float(v) for v in se3_base.quat_to_euler(quat)]
             i += 7
         joints = c[i:i + nj]
         q += [float(joints[part["dofs"].index(link) - 6]) for link in part["joints"]]
@@ -310,8 +342,16 @@ def export_robots(scene, stem: str, files: dict):
         lo, hi = lo_all[i0:i0 + n], hi_all[i0:i0 + n]
         sl = slice(i0, i0 + n)
         i0 += n
-        if part["base"] is not None and part["joints"]:
-            raise UserError(f"scene {scene.name!r}: exporting a mobile manipulator ({d['name']}) is not supported")
+        if part["base"] is not None and part["joints"]:  # a mobile manipulator: base pose, then joints
+            sub = _part_spec(scene.robot.mjcf, _arm_top(scene.robot.mjcf, prefix + "mount"))
+            elem, offs, cs, fn = compound_export.export_mobile(scene, part, sub, prefix, rname, stem, files, lo, hi,
+                                                              scene.robot.joints[sl][len(part["coords"]):])
+            elems += elem
+            offsets += offs
+            ctrls += cs
+            exporters.append((sl, fn))
+            continue
+        conv = None
         if part["base"] is None:
             sub = _part_spec(scene.robot.mjcf, prefix + "mount")
             pos, quat, _ = m.pose(m.o.clip(0, 1))
@@ -338,21 +378,45 @@ def export_robots(scene, stem: str, files: dict):
             z0 = float(cm.body_pos[cm.body(prefix + "carrier").id][2])
             rob = Robot(d["name"], geoms=tuple(geoms), mobile=part["base"], base_pos=(0.0, 0.0, z0),
                         base_quat=tuple(bq))
-            npos = len(_SLIDES[part["base"]])
-            space = Space("SE2" if part["base"] == "SE2" else "Rn", tuple(lo[:npos]), tuple(hi[:npos]))
+            if part["base"] == "SE3":  # planned as slides + yaw pitch roll, exported as Kautham's SE3
+                carrier = cm.body_pos[cm.body(prefix + "carrier").id]
+                sl_ax = _slides(part)
+                box = [(lo[sl_ax.index(a)], hi[sl_ax.index(a)]) if a in sl_ax else (carrier[i], carrier[i])
+                       for i, a in enumerate("xyz")]
+                space = Space("SE3", tuple(b[0] for b in box), tuple(b[1] for b in box))
+
+                def conv(qi, sl_ax=sl_ax, box=box):
+                    pos = [qi[sl_ax.index(a)] if a in sl_ax else box[i][0] for i, a in enumerate("xyz")]
+                    w, x, y, z = se3_base.euler_to_quat(*qi[len(sl_ax):len(sl_ax) + 3])
+                    return np.array([*pos, x, y, z, w])
+            else:
+                npos = len(_SLIDES[part["base"]])
+                space = Space("SE2" if part["base"] == "SE2" else "Rn", tuple(lo[:npos]), tuple(hi[:npos]))
         tmp = _replace(scene, robot=rob, space=space, query=None, meta={})
         elem, cntr, how = _export_robot(tmp, rname, stem, files)
         elems += elem
         root = models.safe_parse_xml(text=cntr, what="controls")
         offsets += [(el.get("name"), float(el.get("value"))) for el in root.find("Offset")]
         ctrls += [(c.get("name"), [(el.get("name"), float(el.get("value"))) for el in c]) for c in root.findall("Control")]
-        exporters.append((tmp, how, sl))
+        exporters.append((sl, lambda qi, tmp=tmp, how=how, conv=conv: _export_controls(
+            tmp, how, conv(qi) if conv is not None else qi)))
 
     def to_controls(q):
         q = np.asarray(q, dtype=float)
-        return [v for tmp, how, sl in exporters for v in _export_controls(tmp, how, q[sl])]
+        return [v for sl, fn in exporters for v in fn(q[sl])]
 
     return elems, _cntr_xml(offsets, ctrls), to_controls
+
+
+def _arm_top(mjcf: str, mount: str) -> str:
+    """The arm's own root body when the holder `mount` only carries it (at identity), else the holder."""
+    m = mujoco.MjModel.from_xml_string(mjcf)
+    h = m.body(mount).id
+    kids = [b for b in range(m.nbody) if m.body_parentid[b] == h and b != h]
+    if (len(kids) == 1 and not np.any(m.geom_bodyid == h) and np.allclose(m.body_pos[kids[0]], 0)
+            and np.allclose(m.body_quat[kids[0]], [1, 0, 0, 0])):
+        return m.body(kids[0]).name
+    return mount
 
 
 def _mat_quat(R):
