@@ -184,3 +184,42 @@ def test_tiago_export_round_trip(tmp_path):
     qs = s.space.sample(np.random.default_rng(0), 100)
     v = Checker(s, backend="cpu").valid(qs)
     assert 0 < v.mean() < 1 and (v == Checker(s2, backend="cpu").valid(qs)).all()
+
+
+def _census():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("kautham_census", FIX.parents[2] / "benchmarks" / "kautham_census.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_census_classifies_planners_and_skips_non_problems(tmp_path):
+    census = _census()
+    d = tmp_path / "demos"
+    d.mkdir()
+    (d / "a.xml").write_text('<Problem><Robot robot="r.urdf"/><Robot robot="s.urdf"/><Planner><Parameters>'
+                             '<Name>omplFOSVFRRT</Name><Parameter name="_Max Planning Time">5</Parameter>'
+                             '<Parameter name="Range">0.1</Parameter></Parameters></Planner></Problem>')
+    (d / "b.xml").write_text('<Problem><Robot robot="r.urdf"/><Planner><Parameters><Name>omplRRTConnect</Name>'
+                             '<Parameter name="Max Planning Time">2</Parameter></Parameters></Planner></Problem>')
+    (d / "c.xml").write_text('<Benchmark filename="x.log"/>')
+    rows = [census.census_row(p, census.supported_planners(), load=False) for p in census.xml_files([d])]
+    by = {Path(r["file"]).name: r for r in rows}
+    assert by["a.xml"]["robots"] == 2 and by["a.xml"]["time"] == 5 and by["a.xml"]["params"] == {"Range": 0.1}
+    assert by["a.xml"]["class"] == "planner omplFOSVFRRT not supported"
+    assert by["b.xml"]["class"] == "supported" and by["b.xml"]["time"] == 2
+    assert by["c.xml"]["class"].startswith("not a problem")
+    assert dict(census.tally(rows)) == {"planner omplFOSVFRRT not supported": 1, "supported": 1}
+    assert "| a.xml | 2 |" in census.format_rows(rows, markdown=True).replace(str(d) + "/", "")
+
+
+@pytest.mark.skipif(not MORE.is_dir(), reason="../shared/kautham-more is absent")
+def test_census_of_the_shared_demos(capsys):
+    census = _census()
+    assert census.main(["--no-load", str(MORE.parent), str(MORE.parents[1] / "kautham")]) == 0
+    out = capsys.readouterr().out
+    assert "omplRRTStarPMD" in out and "not a problem (<Benchmark>)" in out
+    tally = out.split("tally (problem files):")[1]
+    assert sum(int(line.split()[0]) for line in tally.strip().splitlines()) >= 18
