@@ -223,3 +223,29 @@ def test_census_of_the_shared_demos(capsys):
     assert "omplRRTStarPMD" in out and "not a problem (<Benchmark>)" in out
     tally = out.split("tally (problem files):")[1]
     assert sum(int(line.split()[0]) for line in tally.strip().splitlines()) >= 18
+
+
+def test_decoded_taskfile_problem_carries_the_path_query(mobile, tmp_path):
+    """`mjxplan decode` writes a taskfile and the problem beside it: a mobile manipulator's opens with the query."""
+    s = mobile
+    rng = np.random.default_rng(4)
+    a, b = s.space.sample(rng, 2)
+    out = tf.write_taskfile(s, np.stack([a, b]), tmp_path / "task.xml")
+    s2 = kautham.load(tf.problem_path_for(out))
+    assert np.allclose(s2.query.start, a) and np.allclose(s2.query.goal, b)
+
+
+def test_planar_free_flyer_leaves_out_the_fixed_axis(tmp_path):
+    """An SE3 base whose controls never move z: coordinates x y yaw pitch roll, the height kept on export."""
+    cntr = LSHAPE_CNTR + '  <Control name="s/x"><DOF name="square/X" value="1.0" /></Control>\n'
+    flat = LSHAPE.replace('<Limits name="Z" min="-1.5" max="1.5" />', '<Limits name="Z" min="0.3" max="0.3" />')
+    # a turned Home would mix z into the moved axes (Kautham's limits are in the Home frame); a fixed axis stays at Home
+    flat = flat.replace('TH="0.7"', 'TH="0.0"').replace('Z="0" WX', 'Z="0.3" WX')
+    s = kautham.load(_problem(tmp_path, "flat", flat + SQUARE, cntr, "0.1 0.5 0.5 0.3 0.2 0.7 0.2",
+                              "0.9 0.2 0.5 0.9 0.5 0.1 0.8"))
+    assert s.space.names[:5] == ("lshape/x", "lshape/y", "lshape/yaw", "lshape/pitch", "lshape/roll")
+    conf = tf.config_to_conf(s, s.query.start)
+    assert np.isclose(conf[2], 0.3)  # the lshape's z: its Home's
+    s2 = kautham.load(kautham.save(s, tmp_path / "x" / "flat.xml"))
+    assert s2.space.names == s.space.names and np.allclose(s2.query.goal, s.query.goal)
+    assert np.allclose(tf.config_to_conf(s2, s.query.goal), tf.config_to_conf(s, s.query.goal))
