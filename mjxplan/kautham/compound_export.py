@@ -11,8 +11,6 @@ space (names, bounds), the same poses and so the same collision answers.
 """
 from __future__ import annotations
 
-import warnings
-
 import mujoco
 import numpy as np
 
@@ -35,17 +33,30 @@ def _strip(spec: mujoco.MjSpec, prefix: str) -> None:
         top.name = "mount_frame"
 
 
-def export_mobile(scene, part: dict, sub: mujoco.MjSpec, prefix: str, rname: str, stem: str, files: dict,
+_COPY = "mjxplan_copy_"  # attaching with an empty prefix makes MuJoCo warn (and write MUJOCO_LOG.TXT)
+
+
+def _subtree(mjcf: str, body: str, prefix: str) -> str:
+    """MJCF of the compound robot's subtree `body` at the world origin, the part's prefix dropped from its names."""
+    b = mujoco.MjSpec.from_string(mjcf).body(body)
+    b.pos, b.quat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
+    new = mujoco.MjSpec()
+    new.compiler.degree = False
+    new.worldbody.add_frame().attach_body(b, _COPY, "")
+    _strip(new, _COPY + prefix)
+    _strip(new, _COPY)
+    return new.to_xml()
+
+
+def export_mobile(scene, part: dict, body: str, prefix: str, rname: str, stem: str, files: dict,
                   lo, hi, joints) -> tuple[list[str], list, list, callable]:
-    """(robot element lines, offsets, controls, part coordinates -> control values) of a mobile manipulator."""
+    """(robot element lines, offsets, controls, part coordinates -> control values) of a mobile manipulator
+    whose arm is the compound robot's body `body` and below."""
     base = part["base"]
     slides = part.get("slides", _PLANAR.get(base, ""))
     nb = len(part["coords"])
     names = [j[len(prefix):] if j.startswith(prefix) else j for j in joints]
-    _strip(sub, prefix)
-    with warnings.catch_warnings():  # MuJoCo warns about the copy's empty attach prefix; the names are unique
-        warnings.simplefilter("ignore", UserWarning)
-        mjcf = sub.to_xml()
+    mjcf = _subtree(scene.robot.mjcf, body, prefix)
     limits = {j: (float(a), float(b)) for j, a, b in zip(names, lo[nb:], hi[nb:])}
     urdf, extra = urdf_writer.urdf_from_mjcf(mjcf, rname, limits, set(names))
     for k, v in extra.items():

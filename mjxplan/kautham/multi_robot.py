@@ -343,8 +343,8 @@ def export_robots(scene, stem: str, files: dict):
         sl = slice(i0, i0 + n)
         i0 += n
         if part["base"] is not None and part["joints"]:  # a mobile manipulator: base pose, then joints
-            sub = _part_spec(scene.robot.mjcf, _arm_top(scene.robot.mjcf, prefix + "mount"))
-            elem, offs, cs, fn = compound_export.export_mobile(scene, part, sub, prefix, rname, stem, files, lo, hi,
+            top = _arm_top(scene.robot.mjcf, prefix + "mount")
+            elem, offs, cs, fn = compound_export.export_mobile(scene, part, top, prefix, rname, stem, files, lo, hi,
                                                               scene.robot.joints[sl][len(part["coords"]):])
             elems += elem
             offsets += offs
