@@ -36,15 +36,21 @@ def _strip(spec: mujoco.MjSpec, prefix: str) -> None:
 _COPY = "mjxplan_copy_"  # attaching with an empty prefix makes MuJoCo warn (and write MUJOCO_LOG.TXT)
 
 
-def _subtree(mjcf: str, body: str, prefix: str) -> str:
-    """MJCF of the compound robot's subtree `body` at the world origin, the part's prefix dropped from its names."""
+def part_spec(mjcf: str, body: str) -> mujoco.MjSpec:
+    """A spec holding a copy of the compound robot's subtree `body` (its frame at the world origin), names kept."""
     b = mujoco.MjSpec.from_string(mjcf).body(body)
     b.pos, b.quat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
     new = mujoco.MjSpec()
     new.compiler.degree = False
     new.worldbody.add_frame().attach_body(b, _COPY, "")
-    _strip(new, _COPY + prefix)
     _strip(new, _COPY)
+    return new
+
+
+def _subtree(mjcf: str, body: str, prefix: str) -> str:
+    """MJCF of the compound robot's subtree `body` at the world origin, the part's prefix dropped from its names."""
+    new = part_spec(mjcf, body)
+    _strip(new, prefix)
     return new.to_xml()
 
 

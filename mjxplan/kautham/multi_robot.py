@@ -314,17 +314,6 @@ def conf_to_config(k: dict, c) -> np.ndarray:
 # ---------------------------------------------------------------------------
 # export: one <Robot> per part, one controls file moving every coordinate on its own
 
-def _part_spec(mjcf: str, body: str) -> mujoco.MjSpec:
-    """A spec holding a copy of the compound robot's subtree `body` (its frame at the world origin)."""
-    src = mujoco.MjSpec.from_string(mjcf)
-    b = src.body(body)
-    new = mujoco.MjSpec()
-    new.compiler.degree = False
-    b.pos, b.quat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
-    new.worldbody.add_frame().attach_body(b, "", "")
-    return new
-
-
 def export_robots(scene, stem: str, files: dict):
     """(robot element lines, controls file text, q -> controls) for a compound Kautham scene."""
     from dataclasses import replace as _replace
@@ -353,7 +342,7 @@ def export_robots(scene, stem: str, files: dict):
             continue
         conv = None
         if part["base"] is None:
-            sub = _part_spec(scene.robot.mjcf, prefix + "mount")
+            sub = compound_export.part_spec(scene.robot.mjcf, prefix + "mount")
             pos, quat, _ = m.pose(m.o.clip(0, 1))
             joints = tuple(scene.robot.joints[sl])
             rob = Robot(d["name"], mjcf=sub.to_xml(), mobile="fixed", joints=joints, base_pos=tuple(pos),
