@@ -153,7 +153,7 @@ def test_kautham_parameters_map():
         "_Max Planning Time": 2.0, "_Speed Factor": 10, "PropagationStepSize": 0.02, "MinDuration": 5,
         "MaxDuration": 15, "ControlBound_Tras": 15, "ControlBound_Rot": 1.2, "OnlyForward (0/1)": 1,
         "CarLength": 48, "Goal Bias": 0.1}})
-    assert (cfg.planner, cfg.model, cfg.time_limit, cfg.propagation_step) == ("RRT", "car", 2.0, 0.02)
+    assert (cfg.planner, cfg.model, cfg.time_limit, cfg.propagation_step) == ("RRTB", "car", 2.0, 0.02)
     assert (cfg.min_duration, cfg.max_duration, cfg.speed, cfg.turn) == (5, 15, 15.0, 1.2)
     assert cfg.forward_only and cfg.car_length == 48.0 and cfg.goal_bias == 0.1
     sst = control_config_from_kautham({"name": "omplcSSTcar", "parameters": {"SelectionRadius": 3.0,
@@ -174,8 +174,8 @@ def test_kautham_car_table_rooms_is_solvable(shared_dir):
     path = shared_dir / "kautham/demos/OMPL_ctrl_demos/Table_Rooms_SE2/OMPL_cRRTcar_table_rooms_SE2_easy.xml"
     sc = kautham.load(str(path))
     cfg = control_config_from_kautham(sc.meta["planner"])
-    assert (cfg.planner, cfg.model, cfg.min_duration, cfg.max_duration) == ("RRT", "car", 5, 15)
-    # Kautham's 2 s are for its C++ propagator; here OMPL calls back into Python per step
+    assert (cfg.planner, cfg.model, cfg.min_duration, cfg.max_duration) == ("RRTB", "car", 5, 15)
+    # a generous limit: the file's 2 s depend on the machine's load (tests/test_kinobatch.py has a budget)
     cfg = replace(cfg, time_limit=60.0, goal_tolerance=0.05)
     res = make_control_expert(sc, cfg).solve(sc.query.start, sc.query.goal, seed=0)
     assert res.solved, f"{res.status}: {res.goal_distance:.1f} from the goal"

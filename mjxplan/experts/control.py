@@ -14,7 +14,9 @@ Planners (`control_planner_names()`):
   * mjxplan's own (experts/kinotree.py): RRTK, a kinodynamic RRT whose
     directed control sampler propagates K candidates in one batched call and
     keeps the best (numpy, one vmapped MJX call, or one threaded
-    mujoco.rollout), and SST (Stable Sparse RRT, anytime).
+    mujoco.rollout), and SST (Stable Sparse RRT, anytime); and
+    (experts/kinobatch.py) RRTB, OMPL's control RRT with batches of
+    motions propagated in lock-step (Kautham's control RRTs run on it).
   * Not available: OMPL's control SST and PDST have no Python constructor in
     the 2.0.1 wheel (the classes are exported without `__init__`; a planner
     allocator would still have to construct them, and the wheel binds no
@@ -68,7 +70,7 @@ class ControlExpertConfig:
     planner: str = _p("RRT", "control planner: RRT, KPIECE1, EST, SyclopRRT, SyclopEST (OMPL), RRTK, SST, RRTB (mjxplan)")
     model: str = _p("unicycle", "robot model: unicycle, diffdrive, car, car2 or physics")
     time_limit: float = _p(2.0, "planning time limit per query (s)")
-    iterations: int = _p(0, "iteration budget for RRTK/SST instead of the time limit (0: off); reproducible")
+    iterations: int = _p(0, "iteration budget for RRTK/SST/RRTB instead of the time limit (0: off); reproducible")
     propagation_step: float = _p(0.1, "propagation step (s); controls last whole numbers of steps")
     min_duration: int = _p(1, "shortest control duration (propagation steps)")
     max_duration: int = _p(10, "longest control duration (propagation steps)")
@@ -255,7 +257,11 @@ class ControlExpert:
         self.prop = make_propagator(scene, config, checker)
         # setup, not planning time: the first large validity batch picks the faster checking route
         # (compiling the multi-copy model to time it, seconds for a mesh-heavy Kautham scene)
-        self.prop.valid(self.prop.sample_states(np.random.default_rng(0), 64))
+        self.prop.valid(self.prop.sample_states(np.random.default_rng(0), 256))
+        if config.planner == "RRTB":  # setup too: RRTB's batches go to the numpy planar checker where it applies
+            from .kinobatch import fast_propagator
+
+            self._fast_prop = fast_propagator(self.prop, scene, config.margin)
         self.extent = scene.space.max_extent
         self.tolerance = config.goal_tolerance * self.extent
 
@@ -327,8 +333,16 @@ class ControlExpert:
         if cfg.planner == "RRTB":
             from .kinobatch import DEFAULT_BATCH, rrt_batched
 
-            sol = rrt_batched(self.prop, x0, goal, rng, time_limit=cfg.time_limit, iterations=cfg.iterations,
-                              goal_bias=cfg.goal_bias, batch=int(cfg.params.get("batch", DEFAULT_BATCH)))
+            fast, c0 = self._fast_prop, self._fast_prop.checks
+
+            def confirm(X, U, S):  # the path re-checked by the MuJoCo checker that verify_paths uses
+                return fast is self.prop or bool(self.prop.rollout(X[:1], U[None], S[None])[1][0])
+
+            sol = rrt_batched(fast, x0, goal, rng, time_limit=cfg.time_limit, iterations=cfg.iterations,
+                              goal_bias=cfg.goal_bias, batch=int(cfg.params.get("batch", DEFAULT_BATCH)),
+                              confirm=confirm)
+            if fast is not self.prop:
+                self.prop.checks += fast.checks - c0
             return sol.states, sol.controls, sol.steps, sol.iterations
         if cfg.planner == "RRTK":
             sol = kinotree.rrt_best_of_k(self.prop, x0, goal, rng, time_limit=cfg.time_limit,

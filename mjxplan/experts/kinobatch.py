@@ -1,34 +1,129 @@
-"""OMPL's control RRT, `batch` iterations at a time over a batched propagator.
+"""OMPL's control RRT, many iterations at a time over a batched propagator.
 
 OMPL's `control::RRT` iteration: sample a state (the goal's sample with
 probability `goal_bias`), take the tree node nearest to it, sample a random
 control and a random duration in [min, max] steps, propagate while valid
-and, when at least `min` steps were valid, add the end state as a child of
-that node; stop when a node reaches the goal region. In OMPL (and the ompl
-2.0 wheel) every propagation step is one Python callback, which keeps
-Kautham's control demos (car: 2 s) out of reach on this machine.
+(the motion ends at the last valid state) and, when at least `min` steps were
+valid, add the end state as a child of that node; stop when a node reaches
+the goal region. In OMPL (and the ompl 2.0 wheel) every propagation step is
+one Python callback, which keeps Kautham's control demos (car: 2 s) out of
+reach on this machine.
 
-Here `batch` iterations run together: their targets, nearest nodes (in the
-tree as it stands at the batch's start), controls and durations are drawn
-at once and the `batch` motions are propagated in lock-step by one batched
-call per step (numpy for the analytic models). It is the same algorithm
-with the tree updated every `batch` iterations instead of every one, so a
-batch's motions do not extend each other; with batch = 1 it is OMPL's RRT.
+Here a batch of iterations runs together: their targets, nearest nodes (in
+the tree as it stands at the batch's start; exact, through a KD-tree,
+experts.kinonn), controls and durations are drawn at once and the motions
+are propagated in lock-step by one batched call per step (numpy for the
+analytic models, one multi-copy MuJoCo check). It is the same algorithm
+with the tree updated every batch instead of every iteration, so a batch's
+motions do not extend each other. The batch grows with the tree (at most
+one new motion per node already there, up to `batch`), so the first
+iterations are OMPL's one by one and the lag stays small against the tree.
+With batch = 1 it is OMPL's RRT.
 """
 from __future__ import annotations
 
+import copy
 import time
 
 import numpy as np
 
-from .kinotree import _finish, _Tree
+from ..dynamics.kinematic import Propagator
+from .kinonn import NearestIndex, metric_of
+from .kinotree import _finish
 
-DEFAULT_BATCH = 32
+DEFAULT_BATCH = 512
 
 
-def rrt_batched(prop, x0, goal, rng, *, time_limit=1.0, iterations=0, goal_bias=0.05, batch=DEFAULT_BATCH):
-    tree = _Tree(np.asarray(x0, dtype=float), prop.control_dim)
+class _Nodes:
+    """Growable tree arrays with batched appends (states, parent, control, steps)."""
+
+    def __init__(self, x0: np.ndarray, m: int, capacity: int = 4096):
+        self.X = np.empty((capacity, len(x0)))
+        self.parent = np.full(capacity, -1, dtype=np.int64)
+        self.U = np.zeros((capacity, m))
+        self.steps = np.zeros(capacity, dtype=np.int64)
+        self.X[0], self.size = x0, 1
+
+    def add(self, X, parent, U, steps) -> int:
+        """Append rows; returns the index of the first."""
+        n, i = len(X), self.size
+        while i + n > len(self.X):
+            for name in ("X", "parent", "U", "steps"):
+                a = getattr(self, name)
+                setattr(self, name, np.concatenate([a, np.zeros_like(a)]))
+        self.X[i:i + n], self.parent[i:i + n], self.U[i:i + n], self.steps[i:i + n] = X, parent, U, steps
+        self.size += n
+        return i
+
+    def path(self, i: int):
+        idx = []
+        while i >= 0:
+            idx.append(i)
+            i = int(self.parent[i])
+        idx = idx[::-1]
+        return self.X[idx].copy(), self.U[idx[1:]].copy(), self.steps[idx[1:]].copy()
+
+
+def fast_propagator(prop, scene, margin: float = 0.0):
+    """`prop` checking batches with the numpy planar checker (collision.planar) where the scene
+    qualifies (same answers as MuJoCo's, several times faster), else `prop` itself."""
+    from ..collision.planar import PlanarChecker
+
+    if type(prop) is not Propagator:
+        return prop
+    try:
+        checker = PlanarChecker(scene, margin)
+    except ValueError:
+        return prop
+    fast = copy.copy(prop)
+    fast.valid_configs = checker.valid
+    return fast
+
+
+def propagate_while_valid(prop, x0, U, steps):
+    """`Propagator.propagate` (OMPL's propagateWhileValid) for many motions, checked in one call.
+
+    Every motion is integrated for its whole duration first (the same RK4 sub-steps, so the
+    same states), then all their sub-step states are checked in one batch; a motion keeps
+    its steps up to the first invalid one. Analytic propagators only.
+    """
+    from ..dynamics.kinematic import rk4
+
+    K, n = U.shape[0], prop.state_dim
+    S, sub = int(steps.max(initial=0)), prop.substeps
+    xs = np.empty((S, sub, K, n))
+    x = np.array(x0, dtype=float)
+    with np.errstate(invalid="ignore"):
+        for s in range(S):
+            for j in range(sub):
+                x = rk4(prop.model, x, U, prop.dt)
+                xs[s, j] = x
+    live = np.arange(S)[:, None] < steps[None, :]  # [S, K] steps each motion takes
+    ok = np.zeros((S, sub, K), dtype=bool)
+    si, ki = np.nonzero(live)
+    ok[si, :, ki] = prop.valid(xs[si, :, ki].reshape(-1, n)).reshape(len(si), sub)
+    good = ok.all(axis=1) & live  # [S, K]
+    nvalid = np.where(good.all(axis=0), steps, np.argmin(good, axis=0))
+    ends = np.array(x0, dtype=float)
+    done = np.flatnonzero(nvalid > 0)
+    ends[done] = xs[nvalid[done] - 1, sub - 1, done]
+    return ends, nvalid.astype(np.int64)
+
+
+def rrt_batched(prop, x0, goal, rng, *, time_limit=1.0, iterations=0, goal_bias=0.05, batch=DEFAULT_BATCH,
+                confirm=None):
+    """OMPL's control RRT with up to `batch` iterations per batched propagation.
+
+    `prop.distance` must be at least |dxy| + 0.5 |dyaw| (true of the metrics here) for the
+    nearest-neighbour search (experts.kinonn) to be exact. `confirm(states, controls, steps)`,
+    when given, re-checks a path that reaches the goal (e.g. with MuJoCo's checker where `prop`
+    uses a faster one); a path it rejects is not returned and the search goes on.
+    Reproducible by `rng` under an iteration budget; returns a kinotree.TreeSolution.
+    """
+    tree = _Nodes(np.asarray(x0, dtype=float), prop.control_dim)
+    index = NearestIndex(metric_of(prop), tree.X)
     min_d = prop.settings.min_duration
+    prop_all = type(prop) is Propagator
     t0 = time.perf_counter()
     best, it = None, 0
     if goal.distance(tree.X[:1])[0] <= goal.tolerance:
@@ -37,26 +132,26 @@ def rrt_batched(prop, x0, goal, rng, *, time_limit=1.0, iterations=0, goal_bias=
     while best is None:
         if (iterations > 0 and it >= iterations) or (iterations <= 0 and time.perf_counter() - t0 >= time_limit):
             break
-        k = batch if iterations <= 0 else min(batch, iterations - it)
+        k = min(batch, tree.size) if iterations <= 0 else min(batch, tree.size, iterations - it)
         it += k
         targets = prop.sample_states(rng, k)
-        to_goal = rng.random(k) < goal_bias
-        for j in np.flatnonzero(to_goal):
+        for j in np.flatnonzero(rng.random(k) < goal_bias):
             targets[j] = goal.sample(rng)
-        X = tree.X[:tree.size]
-        near = np.argmin(prop.distance(X[None, :, :], targets[:, None, :]), axis=1)  # [k] nearest nodes
-        for j in np.flatnonzero(to_goal):  # goal-biased targets: nearest in the goal's own metric
-            near[j] = int(np.argmin(goal.distance(X)))
+        near = index.nearest(targets, tree.size)  # OMPL: nearest to the (goal) sample in the space's metric
         U = prop.sample_controls(rng, k)
         steps = prop.sample_steps(rng, k)
-        ends, nvalid = prop.propagate(tree.X[near], U, steps)
+        if prop_all:
+            ends, nvalid = propagate_while_valid(prop, tree.X[near], U, steps)
+        else:
+            ends, nvalid = prop.propagate(tree.X[near], U, steps)
         ok = np.flatnonzero(nvalid >= min_d)
         if not ok.size:
             continue
-        gd = goal.distance(ends[ok])
-        for j, g in zip(ok, gd):
-            i = tree.add(ends[j], int(near[j]), U[j], int(nvalid[j]),
-                         tree.cost[near[j]] + nvalid[j] * prop.settings.step)
-            if g <= goal.tolerance and best is None:
-                best = i
+        first = tree.add(ends[ok], near[ok], U[ok], nvalid[ok])
+        index.rebind(tree.X)
+        for h in np.flatnonzero(goal.distance(ends[ok]) <= goal.tolerance):
+            if confirm is None or confirm(*tree.path(first + int(h))):
+                best = first + int(h)
+                break
+    tree.X = tree.X[:tree.size]
     return _finish(tree, best, prop.settings.step, it, goal)

@@ -132,13 +132,14 @@ def expert_config_from_kautham(planner_meta: dict, base: ExpertConfig | None = N
 
 
 # -- Kautham's control planners -------------------------------------------------------
-# Kautham's control RRTs are OMPL's control::RRT. RRTB (the same algorithm with motions propagated in
-# batches, experts.kinobatch) propagates 6x faster but solved the car demo less often within a minute
-# than OMPL's own RRT here, so the file's planner stays OMPL's (control.planner=RRTB selects it).
+# Kautham's control RRTs are OMPL's control::RRT. They run as RRTB, the same algorithm with batches of
+# motions propagated in lock-step (experts.kinobatch: exact batched nearest neighbours, numpy planar
+# collision checks): the wheel's RRT calls Python once per propagation step and solves the car demo in
+# none of 10 seeds within its 2 s, RRTB in most (BENCHMARKS.md); control.planner=RRT selects OMPL's.
 KAUTHAM_PLANNERS = {
-    "omplcRRTcar": ("RRT", "car"),
+    "omplcRRTcar": ("RRTB", "car"),
     "omplcSSTcar": ("SST", "car"),
-    "omplcRRTdualdrive": ("RRT", "diffdrive"),
+    "omplcRRTdualdrive": ("RRTB", "diffdrive"),
     "omplcSSTdualdrive": ("SST", "diffdrive"),
 }
 _IGNORED = {"Speed Factor", "Incremental (0/1)", "Duration"}
