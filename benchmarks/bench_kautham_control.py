@@ -4,7 +4,7 @@ neighbours, numpy planar collision checks; experts/kinobatch.py), measured in th
 
     python benchmarks/bench_kautham_control.py [--time 2] [--seeds 10] [--planners RRT,RRTB]
 
-Prints one JSON line per (planner, seed): wall time, solved, checked states/s (every propagated
+Prints one JSON line per (planner, seed): wall time, solved (exactly, within the limit), checked states/s (every propagated
 state is checked once), iterations; then one summary line per planner (solved within the limit,
 mean states/s) and the ratio of RRTB's rate to OMPL's. Needs ../shared/kautham.
 """
@@ -23,14 +23,14 @@ CAR = ROOT.parent / "shared" / "kautham" / "demos" / "OMPL_ctrl_demos" / "Table_
     "OMPL_cRRTcar_table_rooms_SE2_easy.xml"
 
 
-def measure(ex, problem, seed: int) -> dict:
+def measure(ex, problem, seed: int, limit: float) -> dict:
     q = problem.scene.query
     c0, p0 = ex.prop.checks, time.process_time()
     r = ex.solve(q.start, q.goal, seed)
     cpu = time.process_time() - p0
     states = ex.prop.checks - c0
     return {"planner": ex.config.planner, "seed": seed, "time": round(r.time, 3), "cpu": round(cpu, 3),
-            "solved": bool(r.solved), "states_per_s": round(states / r.time), "iterations": r.iterations,
+            "solved": bool(r.solved and r.time <= limit), "states_per_s": round(states / r.time), "iterations": r.iterations,
             "goal_distance": round(float(r.goal_distance), 2)}
 
 
@@ -55,7 +55,7 @@ def main(argv=None) -> int:
         ex = make_control_expert(p.checker, cfg)
         rows = []
         for s in range(a.seeds):
-            rows.append(measure(ex, p, s))
+            rows.append(measure(ex, p, s, a.time))
             print(json.dumps(rows[-1]), flush=True)
         summary[planner] = {"solved": sum(r["solved"] for r in rows), "seeds": len(rows),
                             "states_per_s": round(sum(r["states_per_s"] for r in rows) / len(rows))}

@@ -129,8 +129,10 @@ def rrt_batched(prop, x0, goal, rng, *, time_limit=1.0, iterations=0, goal_bias=
     if goal.distance(tree.X[:1])[0] <= goal.tolerance:
         best = 0
     batch = max(1, int(batch))
+    last = 0.0  # the last batch's duration: a batch that would end past the time limit is not started
     while best is None:
-        if (iterations > 0 and it >= iterations) or (iterations <= 0 and time.perf_counter() - t0 >= time_limit):
+        now = time.perf_counter()
+        if (iterations > 0 and it >= iterations) or (iterations <= 0 and now - t0 + last >= time_limit):
             break
         k = min(batch, tree.size) if iterations <= 0 else min(batch, tree.size, iterations - it)
         it += k
@@ -145,6 +147,7 @@ def rrt_batched(prop, x0, goal, rng, *, time_limit=1.0, iterations=0, goal_bias=
         else:
             ends, nvalid = prop.propagate(tree.X[near], U, steps)
         ok = np.flatnonzero(nvalid >= min_d)
+        last = time.perf_counter() - now
         if not ok.size:
             continue
         first = tree.add(ends[ok], near[ok], U[ok], nvalid[ok])
