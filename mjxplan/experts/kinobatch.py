@@ -29,7 +29,7 @@ import numpy as np
 
 from ..dynamics.kinematic import Propagator
 from .kinonn import NearestIndex, metric_of
-from .kinotree import _finish
+from .kinotree import _finish, _Tree
 
 DEFAULT_BATCH = 512
 
@@ -55,13 +55,7 @@ class _Nodes:
         self.size += n
         return i
 
-    def path(self, i: int):
-        idx = []
-        while i >= 0:
-            idx.append(i)
-            i = int(self.parent[i])
-        idx = idx[::-1]
-        return self.X[idx].copy(), self.U[idx[1:]].copy(), self.steps[idx[1:]].copy()
+    path = _Tree.path  # (states, controls, steps) from the root to node i
 
 
 def fast_propagator(prop, scene, margin: float = 0.0):
