@@ -32,13 +32,14 @@ def car_config(**kw) -> ControlExpertConfig:
                                   "goal_bias": 0.2, "time_limit": 30.0, **kw})
 
 
-def test_planar_checker_agrees_with_mujoco():
+@pytest.mark.parametrize("margin", [0.0, 0.04])
+def test_planar_checker_agrees_with_mujoco(margin):
     sc = table_room()
-    assert why_unsupported(sc) == ""  # the legs lie under the top: the top's walls are theirs
+    assert why_unsupported(sc, margin) == ""  # the legs lie under the top: the top's walls are theirs
     rng = np.random.default_rng(0)
     q = np.column_stack([rng.uniform(-0.3, 5.3, (4000, 2)), rng.uniform(-np.pi, np.pi, 4000)])
-    mine = PlanarChecker(sc).valid(q)
-    ref = Checker(sc, backend="cpu").valid(q)
+    mine = PlanarChecker(sc, margin).valid(q)
+    ref = Checker(sc, margin=margin, backend="cpu").valid(q)
     assert 0.2 < mine.mean() < 0.95 and np.array_equal(mine, ref)
 
 
@@ -118,9 +119,14 @@ def test_rrtb_rejects_a_path_its_confirmation_refuses():
     cfg = car_config()
     prop = make_propagator(sc, cfg, Checker(sc, backend="cpu"))
     goal = PoseGoal(prop, prop.state_from_config(GOAL), 0.05 * sc.space.max_extent)
-    sol = kinobatch.rrt_batched(prop, START, goal, np.random.default_rng(0), iterations=4000, goal_bias=0.2,
-                                confirm=lambda X, U, S: False)
-    assert not sol.exact
+    run = lambda confirm: kinobatch.rrt_batched(prop, START, goal, np.random.default_rng(0),  # noqa: E731
+                                                iterations=4000, goal_bias=0.2, confirm=confirm)
+    assert run(None).exact
+    seen = []
+    sol = run(lambda X, U, S: seen.append((X, U, S)) and False)
+    assert not sol.exact and sol.iterations == 4000 and seen  # every path to the goal was refused
+    X, U, S = seen[0]
+    assert np.allclose(X[0], START) and goal.distance(X[-1:])[0] <= goal.tolerance and len(U) == len(S) == len(X) - 1
 
 
 def test_kautham_car_demo_is_solved_with_an_iteration_budget(shared_dir):
