@@ -10,10 +10,13 @@ one Python callback, which keeps Kautham's control demos (car: 2 s) out of
 reach on this machine.
 
 Here a batch of iterations runs together: their targets, nearest nodes (in
-the tree as it stands at the batch's start; exact, through a KD-tree,
-experts.kinonn), controls and durations are drawn at once and the motions
-are propagated in lock-step by one batched call per step (numpy for the
-analytic models, one multi-copy MuJoCo check). It is the same algorithm
+the tree as it stands at the batch's start; exact, through yaw-binned KD-trees,
+experts.kinonn), controls and durations are drawn at once. Analytic models
+integrate every motion for its whole duration in lock-step (numpy RK4, the
+propagator's own) and check all the states in one call: the numpy planar
+checker (collision.planar) where the scene qualifies, else MuJoCo's
+multi-copy batch; physics propagators take one batched call per step. The
+path found is re-checked by MuJoCo (`confirm`). It is the same algorithm
 with the tree updated every batch instead of every iteration, so a batch's
 motions do not extend each other. The batch grows with the tree (at most
 one new motion per node already there, up to `batch`), so the first
