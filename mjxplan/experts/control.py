@@ -257,7 +257,8 @@ class ControlExpert:
         self.prop = make_propagator(scene, config, checker)
         # setup, not planning time: the first large validity batch picks the faster checking route
         # (compiling the multi-copy model to time it, seconds for a mesh-heavy Kautham scene)
-        self.prop.valid(self.prop.sample_states(np.random.default_rng(0), 256))
+        # (256 states: batched RRTs check hundreds at once, where the multi-copy batch wins on simple scenes)
+        self.prop.valid(self.prop.sample_states(np.random.default_rng(0), 64 if config.model == "physics" else 256))
         if config.planner == "RRTB":  # setup too: RRTB's batches go to the numpy planar checker where it applies
             from .kinobatch import fast_propagator
 
