@@ -52,9 +52,9 @@ def test_grid_steps_from_kautham_parameters():
 
 def test_substituted_planners_warn_and_run(caplog):
     with caplog.at_level(logging.WARNING, logger="mjxplan"):
-        assert resolve_planner("omplLazyRRT") == "RRT"
-        assert resolve_planner("omplpRRT") == "RRT"
-    assert any("omplLazyRRT" in r.message and "eager" in r.message for r in caplog.records)
+        assert resolve_planner("omplRRTStarPMD") == "RRTstar"
+    assert any("omplRRTStarPMD" in r.message and "PMD" in r.message for r in caplog.records)
+    assert resolve_planner("omplLazyRRT") == "LazyRRT"  # ours (experts/own), no longer a substitute
     with pytest.raises(UserError, match="Kautham planner this OMPL wheel lacks"):
         resolve_planner("omplcRRTf16")
 

@@ -22,7 +22,7 @@ import numpy as np
 from . import control, roadmap
 from .base import ExpertConfig, PlanResult, validate_config
 from .clearance import with_clearance
-from .ompl_expert import OmplExpert
+from .ompl_expert import geometric_expert
 from .ompl_planners import planner_names, planner_params, planner_spec, resolve_planner
 from .registry import (KINDS, Expert, ExpertKind, expert_kind, kind_for_scene, kind_names, kind_of, make_expert,
                        register_kind, register_wrapper)
@@ -44,10 +44,10 @@ def _control_extras(results: list, config) -> dict:
 
 
 register_kind(ExpertKind(
-    name="geometric", config=ExpertConfig, factory=OmplExpert, needs="checker", settings="expert",
+    name="geometric", config=ExpertConfig, factory=geometric_expert, needs="checker", settings="expert",
     configure=lambda scene, settings: settings, label=lambda c: c.planner, recheck=_straight_recheck,
     planners=lambda: planner_names(aliases=True),
-    help="OMPL geometric planners on straight motions (expert.*)"))
+    help="OMPL geometric planners (and ours for those the wheel lacks) on straight motions (expert.*)"))
 register_kind(ExpertKind(
     name="control", config=control.ControlExpertConfig, factory=control.make_control_expert, needs="propagator",
     settings="control", configure=lambda scene, settings: control.control_config_for_scene(scene, **settings),

@@ -180,3 +180,13 @@ class OmplExpert:
         read = self.fast.read
         q = np.array([read(s) for s in path.getStates()], dtype=np.float64).reshape(-1, self.space.dim)
         return self.space.normalize(q)
+
+
+def geometric_expert(checker: Checker, config: ExpertConfig):
+    """The geometric kind's factory: our own planner class where `PlannerInfo.impl` names one
+    (experts.own: LazyRRT, TRRT, EST, SBL, pRRT), else the wheel's planner in an OmplExpert."""
+    info = planner_spec(resolve_planner(config.planner)).info
+    if info.impl:
+        return info.planner_class()(checker, config)
+    return OmplExpert(checker, config)
+

@@ -31,10 +31,11 @@ class PlannerInfo:
     reproducible: bool = True  # same seed -> same path (with an iteration budget when optimizing)
     exclude: tuple[str, ...] = ()  # setters that exist but refuse to work
     note: str = ""
-    impl: str = ""  # "module:Class" of our own implementation (an ob.Planner subclass); empty: the wheel's class
+    impl: str = ""  # "module:Class" of our own implementation (experts.own.base.OwnPlanner); empty: the wheel's
 
     def planner_class(self):
-        """The class to construct with a SpaceInformation: the wheel's, or ours for planners it lacks."""
+        """The wheel's class (built with a SpaceInformation), or ours for planners it lacks (an Expert
+        built with (checker, config), see experts.own.base)."""
         if not self.impl:
             from ompl import geometric as og
 
@@ -64,6 +65,9 @@ PLANNERS: dict[str, PlannerInfo] = {p.name: p for p in (
     PlannerInfo("LBKPIECE1", last_valid=True),
     PlannerInfo("FMT"),
     PlannerInfo("BFMT"),
+    # ours (experts/own): OMPL's algorithms that the wheel does not construct
+    PlannerInfo("LazyRRT", impl="mjxplan.experts.own.lazy_rrt:LazyRRT",
+                note="ours: OMPL's LazyRRT algorithm (experts/own/lazy_rrt.py)"),
 )}
 
 # Kautham's <Name> values (src/problem/problem.cpp, Problem::createPlanner) for geometric
@@ -78,6 +82,7 @@ KAUTHAM_ALIASES: dict[str, str] = {
     "omplPRM": "PRM",
     "omplKPIECE": "KPIECE1",
     "omplBKPIECE": "KPIECE1",
+    "omplLazyRRT": "LazyRRT",
 }
 # Kautham planners the wheel does not construct, run as the nearest planner it has, with a
 # logged warning naming the difference (the run is the substitute's, not the named algorithm):
@@ -90,7 +95,6 @@ KAUTHAM_ALIASES: dict[str, str] = {
 SUBSTITUTES: dict[str, tuple[str, str]] = {
     "omplpRRT": ("RRT", "single-threaded RRT (pRRT's algorithm is RRT with parallel tree growth)"),
     "omplRRTStarPMD": ("RRTstar", "RRT* with path length (Kautham's PMD cost is not available)"),
-    "omplLazyRRT": ("RRT", "RRT with eager edge checks instead of LazyRRT's deferred ones"),
     "omplTRRT": ("RRT", "RRT without TRRT's cost-map transition test"),
     "omplEST": ("RRT", "RRT instead of EST's density-guided expansion"),
     "omplSBL": ("RRTConnect", "RRTConnect instead of SBL's lazy bidirectional search"),
