@@ -46,7 +46,7 @@ class PlannerInfo:
         return getattr(importlib.import_module(module), cls)
 
 
-# Every geometric planner the ompl 2.0.1 wheel exposes (checked: each constructs and solves).
+# Every geometric planner the ompl 2.0.1 wheel exposes (checked: each constructs and solves), then ours.
 PLANNERS: dict[str, PlannerInfo] = {p.name: p for p in (
     PlannerInfo("RRT"),
     PlannerInfo("RRTConnect"),
@@ -68,6 +68,14 @@ PLANNERS: dict[str, PlannerInfo] = {p.name: p for p in (
     # ours (experts/own): OMPL's algorithms that the wheel does not construct
     PlannerInfo("LazyRRT", impl="mjxplan.experts.own.lazy_rrt:LazyRRT",
                 note="ours: OMPL's LazyRRT algorithm (experts/own/lazy_rrt.py)"),
+    PlannerInfo("TRRT", impl="mjxplan.experts.own.trrt:TRRT",
+                note="ours: OMPL's TRRT (experts/own/trrt.py); constant cost map unless state_cost is set"),
+    PlannerInfo("EST", impl="mjxplan.experts.own.est:EST",
+                note="ours: OMPL's projection EST (experts/own/est.py); projection: the first position axes"),
+    PlannerInfo("SBL", impl="mjxplan.experts.own.sbl:SBL",
+                note="ours: OMPL's SBL (experts/own/sbl.py); projection: the first position axes"),
+    PlannerInfo("pRRT", impl="mjxplan.experts.own.prrt:pRRT",
+                note="ours: OMPL's pRRT (experts/own/prrt.py); thread_count samples per batch, one batched check"),
 )}
 
 # Kautham's <Name> values (src/problem/problem.cpp, Problem::createPlanner) for geometric
@@ -83,21 +91,18 @@ KAUTHAM_ALIASES: dict[str, str] = {
     "omplKPIECE": "KPIECE1",
     "omplBKPIECE": "KPIECE1",
     "omplLazyRRT": "LazyRRT",
+    "omplTRRT": "TRRT",
+    "omplEST": "EST",
+    "omplSBL": "SBL",
+    "omplpRRT": "pRRT",
 }
 # Kautham planners the wheel does not construct, run as the nearest planner it has, with a
-# logged warning naming the difference (the run is the substitute's, not the named algorithm):
-#   omplpRRT      -> RRT        OMPL's pRRT is RRT grown by several threads; here one thread
+# logged warning naming the difference (the run is the substitute's, not the named algorithm).
+# (omplLazyRRT, omplTRRT, omplEST, omplSBL, omplpRRT: our own implementations, experts/own.)
 #   omplRRTStarPMD-> RRTstar    Kautham's PMD-weighted cost is not available: path length
-#   omplLazyRRT   -> RRT        LazyRRT defers edge checks until a path is found; RRT checks eagerly
-#   omplTRRT      -> RRT        no cost-map transition test (TRRT on a constant cost map is RRT)
-#   omplEST, omplSBL -> RRT, RRTConnect  tree expansion by density / lazy bidirectional: substitutes
 #   omplFOSRRTStar, omplFOSRRT, omplFOSTRRT -> RRTstar / RRT  the synergy tree's sampling bias is ignored
 SUBSTITUTES: dict[str, tuple[str, str]] = {
-    "omplpRRT": ("RRT", "single-threaded RRT (pRRT's algorithm is RRT with parallel tree growth)"),
     "omplRRTStarPMD": ("RRTstar", "RRT* with path length (Kautham's PMD cost is not available)"),
-    "omplTRRT": ("RRT", "RRT without TRRT's cost-map transition test"),
-    "omplEST": ("RRT", "RRT instead of EST's density-guided expansion"),
-    "omplSBL": ("RRTConnect", "RRTConnect instead of SBL's lazy bidirectional search"),
     "omplFOSRRTStar": ("RRTstar", "RRT* without the synergy tree's sampling bias"),
     "omplFOSRRT": ("RRT", "RRT without the synergy tree's sampling bias"),
     "omplFOSTRRT": ("RRT", "RRT without the synergy tree's sampling bias"),
@@ -129,6 +134,7 @@ OMPL_NAMES: dict[str, str] = {
     "StrictQueueOrdering": "use_strict_queue_ordering",
     "ConsiderApproximateSolutions": "find_approximate_solutions",
     "FailedExpansionCellScoreFactor": "failed_expansion_score_factor",
+    "FrontierNodeRatio": "frontierNodeRatio",  # TRRT's declared name
 }
 _NOT_PARAMS = {"Name", "ProblemDefinition", "ProjectionEvaluator", "DefaultConnectionStrategy"}
 _TYPES = {"bool": bool, "int": int, "float": float}

@@ -12,7 +12,10 @@ from ..experts.ompl_planners import KAUTHAM_ALIASES, SUBSTITUTES, planner_spec
 
 _KAUTHAM_NAMES = {"range": "Range", "goal bias": "Goal Bias", "delaycc (0/1)": "DelayCC (0/1)",
                   "maxnearestneighbors": "MaxNearestNeighbors", "minvalidpathfraction": "minValidPathFraction",
-                  "failedexpansionscorefactor": "failedExpansionScoreFactor"}
+                  "failedexpansionscorefactor": "failedExpansionScoreFactor", "thread count": "Thread Count",
+                  "max states failed": "Max States Failed", "t change factor": "T Change Factor",
+                  "frontier threshold": "Frontier Threshold", "frontier nodes ratio": "Frontier Nodes Ratio",
+                  "min temp": "Min Temp", "init temp": "Init Temp", "k constant": "K Constant"}
 _GENERAL = ["_Max Planning Time", "_Simplify Solution", "_Incremental (0/1)"]
 _SAMPLER = "Sampler 0(r) 1(h) 2(sdk) 3(g) 4(gl)"
 _ROADMAP = {"PRM", "PRMstar"}  # planners that draw from the valid-state sampler
@@ -27,11 +30,18 @@ def _ompl_row(kname: str, target: str, note: str) -> dict:
     if target in _ROADMAP:
         honours.append(_SAMPLER)
         ignores = _PRM_SKIPPED + ignores  # the wheel's PRM has no connection filter or bounce settings
-    return {"kautham": kname, "runs": f"OMPL {target}", "note": note, "honours": honours, "ignores": ignores}
+    runs = f"mjxplan {target}" if spec.info.impl else f"OMPL {target}"
+    if spec.info.impl:  # ours grow a fresh tree for every query
+        honours.remove("_Incremental (0/1)")
+        ignores = ["_Incremental (0/1)"] + ignores
+    if target == "TRRT":
+        ignores = ["Path Length Weight"] + ignores  # an objective setting: the cost map is constant here
+    return {"kautham": kname, "runs": runs, "note": note, "honours": honours, "ignores": ignores}
 
 
 def catalog() -> list[dict]:
-    rows = [_ompl_row(k, t, "") for k, t in KAUTHAM_ALIASES.items()]
+    rows = [_ompl_row(k, t, "ours: our implementation of OMPL's algorithm (experts/own)"
+                      if planner_spec(t).info.impl else "") for k, t in KAUTHAM_ALIASES.items()]
     rows += [_ompl_row(k, t, f"substitute: {how}") for k, (t, how) in SUBSTITUTES.items()]
     from ..experts.grid import GRID_PLANNERS
 

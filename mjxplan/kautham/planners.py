@@ -21,7 +21,11 @@ drops it). Parameters of Kautham's own planner variants (Path Bias, Node
 Rejection, K-Neigh Factor, Cell Size, MinGrowTime, ...) and parameters the
 chosen planner lacks are skipped with a warning, as Kautham itself does.
 Kautham's defaults apply when the file omits them: 10 s, simplification on
-(shorten and smooth), and Range 0.05 for its RRT, RRTConnect, RRT* and KPIECE.
+(shorten and smooth), and Range 0.05 for its RRT, RRTConnect, RRT*, KPIECE, LazyRRT,
+EST, SBL and pRRT. pRRT's Thread Count and TRRT's Max States Failed, T Change
+Factor, Frontier Threshold, Frontier Nodes Ratio, Min Temp, Init Temp and K
+Constant map to OMPL's names (TRRT's Path Length Weight, an objective
+setting, is skipped).
 """
 from __future__ import annotations
 
@@ -42,11 +46,16 @@ PLANNER = {
     "maxnearestneighbors": "max_nearest_neighbors", "minvalidpathfraction": "min_valid_path_fraction",
     "failedexpansionscorefactor": "failed_expansion_score_factor",
 }
+# our own planners' Kautham parameters (experts/own: omplpRRT, omplTRRT)
+PLANNER.update({"thread count": "thread_count", "max states failed": "max_states_failed",
+                "t change factor": "temp_change_factor", "frontier threshold": "frontier_threshold",
+                "frontier nodes ratio": "frontierNodeRatio", "min temp": "min_temperature",
+                "init temp": "init_temperature", "k constant": "k_constant"})
 DISPLAY_ONLY = {"speed factor", "cspace drawn"}
 OBJECTIVE = "optimize none(0)/dist(1)/clear(2)/pmd(3)"
 KAUTHAM_DEFAULT_TIME = 10.0
 KAUTHAM_DEFAULT_RANGE = 0.05
-_RANGE_DEFAULT_PLANNERS = {"RRT", "RRTConnect", "RRTstar", "KPIECE1"}
+_RANGE_DEFAULT_PLANNERS = {"RRT", "RRTConnect", "RRTstar", "KPIECE1", "LazyRRT", "EST", "SBL", "pRRT"}
 
 
 def _key(name: str) -> str:

@@ -32,8 +32,9 @@ What the base does (so subclasses do not):
   * checks: `valid(q)`, `motion_valid(a, b)` (one motion, FastValidity's
     batched states), `motions_valid(A, B)` (many motions in one batched
     Checker call, bool[m]);
-  * geometry: `sample()`, `distance(a, B)`, `steer(a, b, d)` and `Tree`
-    (states, parents, linear-scan nearest neighbours in numpy).
+  * geometry: `sample()`, `sample_or_goal(goal, bias)`, `sample_near(q, d)`,
+    `valid_sample_near(q, d)`, `distance(a, B)`, `steer(a, b, d)` and `Tree`
+    (states, parents, subtree removal, linear-scan nearest neighbours in numpy).
 
 `config.incremental` is not honoured: every query grows a fresh tree.
 """
@@ -52,6 +53,7 @@ from ..ompl_planners import planner_spec, resolve_planner
 
 _ENDPOINT_TOL = 1e-6
 RANGE_FRACTION = 0.2  # OMPL's SelfConfig::configurePlannerRange: 0.2 * the maximum extent
+BATCH_COPIES = 16  # robot copies of the batched checker's model (motions_valid)
 
 
 class Tree:
@@ -69,6 +71,7 @@ class Tree:
         self.alive = np.zeros(capacity, dtype=bool)
         self.n = 0
         self.removed = 0
+        self._kd, self._kd_idx, self._kd_m = None, np.zeros(0, dtype=np.int64), 0
 
     def add(self, q, parent: int = -1) -> int:
         if self.n == len(self.q):
@@ -102,15 +105,76 @@ class Tree:
     def states(self) -> np.ndarray:
         return self.q[:self.n]
 
-    def distances(self, q) -> np.ndarray:
-        """Distance of every node to q (inf for removed nodes)."""
-        d = self.space.distance(self.q[:self.n], np.asarray(q))
+    def distances(self, q, lo: int = 0) -> np.ndarray:
+        """Distance of nodes lo.. to q (inf for removed nodes)."""
+        d = self.space.distance(self.q[lo:self.n], np.asarray(q))
         if self.removed:
-            d = np.where(self.alive[:self.n], d, np.inf)
+            d = np.where(self.alive[lo:self.n], d, np.inf)
         return d
 
     def nearest(self, q) -> int:
-        return int(np.argmin(self.distances(q)))
+        """The nearest live node (exact). Nodes 0..m-1 sit in a KD-tree over their position
+        coordinates (all of R^n; x, y(, z) of SE2/SE3), newer ones in a buffer scanned linearly;
+        the KD-tree is rebuilt when the buffer outgrows ~4 sqrt(m). For SE2/SE3 the position
+        distance is a lower bound of the space's distance: the nearest by position gives a
+        radius, and every node within it by position is a candidate."""
+        q = np.asarray(q, dtype=float)
+        m = self._kd_m
+        if self.n - m > max(256, 4 * int(math.sqrt(m))):
+            self._rebuild()
+            m = self._kd_m
+        best, arg = math.inf, -1
+        if self.n > m:
+            d = self.distances(q, m)
+            j = int(np.argmin(d))
+            best, arg = float(d[j]), m + j
+        if m:
+            arg2, d2 = self._kd_nearest(q, best)
+            if d2 < best:
+                arg, best = arg2, d2
+        return arg
+
+    def _rebuild(self) -> None:
+        from scipy.spatial import cKDTree
+
+        live = np.flatnonzero(self.alive[:self.n])
+        self._kd_idx, self._kd_m = live, self.n
+        self._kd = cKDTree(self.q[live, :self.space.npos])
+
+    def _kd_nearest(self, q, bound: float) -> tuple[int, float]:
+        """(index, distance) of the nearest live node among the KD-tree's, if nearer than bound."""
+        if not len(self._kd_idx):
+            return -1, math.inf
+        pos = q[:self.space.npos]
+        if self.space.kind == "Rn":
+            k = 1 if not self.removed else 4
+            while True:  # nodes removed since the build are skipped
+                k = min(k, len(self._kd_idx))
+                dd, jj = self._kd.query(pos, k=k)
+                if k == 1:
+                    if self.alive[self._kd_idx[jj]]:
+                        return int(self._kd_idx[jj]), float(dd)
+                else:
+                    live = self.alive[self._kd_idx[jj]]
+                    if live.any():
+                        j = int(np.argmax(live))
+                        return int(self._kd_idx[jj[j]]), float(dd[j])
+                if k == len(self._kd_idx):
+                    return -1, math.inf
+                k *= 8
+        _, jj = self._kd.query(pos, k=min(8, len(self._kd_idx)))
+        cand = self._kd_idx[np.atleast_1d(jj)]
+        d = self.space.distance(self.q[cand], q)
+        d = np.where(self.alive[cand], d, np.inf)
+        radius = min(float(d.min()), bound)
+        if not math.isfinite(radius):
+            radius = bound if math.isfinite(bound) else np.inf
+        cand = self._kd_idx[self._kd.query_ball_point(pos, radius)] if math.isfinite(radius) else self._kd_idx
+        if not len(cand):
+            return -1, math.inf
+        d = np.where(self.alive[cand], self.space.distance(self.q[cand], q), np.inf)
+        j = int(np.argmin(d))
+        return int(cand[j]), float(d[j])
 
     def path_to(self, i: int) -> list[int]:
         """Indices root .. i."""
@@ -125,6 +189,7 @@ class OwnPlanner:
     """Base of our planners: the Expert protocol (`solve`, `close`) around a subclass's `plan`."""
 
     name = ""
+    batched = False  # uses motions_valid: its batch checker is compiled with the expert
 
     def __init__(self, checker: Checker, config: ExpertConfig):
         setters = validate_config(config)
@@ -137,7 +202,9 @@ class OwnPlanner:
         self.defaults()
         for setter, value in setters:
             getattr(self, setter)(value)
-        self._si = None
+        self._si = self._batch = None
+        if self.batched:
+            self._make_batch_checker()
         self._iters, self._budget, self._t_end, self._extra_checks = 0, 0, 0.0, 0
 
     # -- for subclasses --------------------------------------------------------
@@ -159,9 +226,10 @@ class OwnPlanner:
     def range_or_default(self, value: float) -> float:
         return value if value > 0 else RANGE_FRACTION * self.max_extent
 
-    def stop(self) -> bool:
-        """Count one main-loop iteration; True when the iteration budget or the time limit is spent."""
-        self._iters += 1
+    def stop(self, count: int = 1) -> bool:
+        """Count `count` main-loop iterations (pRRT: one per sample of its batch); True when the
+        iteration budget or the time limit is spent."""
+        self._iters += count
         return (self._budget > 0 and self._iters > self._budget) or time.perf_counter() >= self._t_end
 
     def valid(self, q) -> bool:
@@ -172,18 +240,60 @@ class OwnPlanner:
         return self.fast.motion_valid_q(np.asarray(a, dtype=float).tolist(), np.asarray(b, dtype=float).tolist())
 
     def motions_valid(self, A, B) -> np.ndarray:
-        """bool[m] for the motions A[i] -> B[i], all checked in one batched Checker call."""
+        """bool[m] for the motions A[i] -> B[i], all their states checked in one batched call
+        (a CPU Checker twin of the expert's: many robot copies per mj_collision, whatever the
+        expert's own backend, so batch sizes never trigger an MJX compilation)."""
         A, B = np.atleast_2d(np.asarray(A, dtype=float)), np.atleast_2d(np.asarray(B, dtype=float))
         if not len(A):
             return np.zeros(0, dtype=bool)
-        c0 = self.checker.checks
-        ok = self.checker.motions_valid(A, B, self.config.resolution)
-        self._extra_checks += self.checker.checks - c0
-        self.checker.checks = c0  # counted once, in the result (as the expert's own checks are)
-        return ok
+        if self._batch is None:
+            self._make_batch_checker()
+        # the states of FastValidity's motion check, k/n for k = 1..n (A is valid by contract)
+        n = np.maximum(1, np.ceil(self.space.distance(A, B) / self.fast.step)).astype(np.int64)
+        owner = np.repeat(np.arange(len(n)), n)
+        first = np.cumsum(n) - n
+        t = (np.arange(len(owner)) - first[owner] + 1) / n[owner]
+        ok_state = self._batch.valid(self.space.interpolate(A[owner], B[owner], t))
+        self._extra_checks += len(owner)
+        bad = np.zeros(len(n), dtype=bool)
+        bad[owner[~ok_state]] = True
+        return ~bad
+
+    def _make_batch_checker(self) -> None:
+        self._batch = Checker(self.checker.scene, margin=self.checker.margin, backend="cpu", copies=BATCH_COPIES)
+        self._batch.valid(np.zeros((0, self.dim)))  # compiles its multi-copy model now, not while planning
 
     def sample(self) -> np.ndarray:
         return self.space.sample(self.rng, 1)[0]
+
+    def sample_near(self, q, d: float) -> np.ndarray:
+        """A uniform state near q (OMPL's sampleUniformNear): each position coordinate within d
+        (clamped to the bounds), yaw within d, an SE3 rotation by at most 2d (quaternion distance d)."""
+        q = np.asarray(q, dtype=float)
+        n, rng = self.space.npos, self.rng
+        lo, hi = np.asarray(self.space.low), np.asarray(self.space.high)
+        out = q.copy()
+        out[:n] = rng.uniform(np.maximum(lo, q[:n] - d), np.minimum(hi, q[:n] + d))
+        if self.space.kind == "SE2":
+            out[2] = q[2] + rng.uniform(-d, d)
+        elif self.space.kind == "SE3":
+            axis = rng.normal(size=3)
+            axis /= np.linalg.norm(axis) or 1.0
+            half = rng.uniform(0.0, min(d, np.pi / 2))
+            x, y, z, w = q[3:7]
+            a, b, c = np.sin(half) * axis
+            r = np.cos(half)  # (a, b, c, r) * (x, y, z, w), xyzw order
+            out[3:7] = (r * x + a * w + b * z - c * y, r * y - a * z + b * w + c * x,
+                        r * z + a * y - b * x + c * w, r * w - a * x - b * y - c * z)
+        return self.space.normalize(out)
+
+    def valid_sample_near(self, q, d: float, attempts: int = 100):
+        """A valid state near q, or None after `attempts` tries (OMPL's UniformValidStateSampler::sampleNear)."""
+        for _ in range(attempts):
+            s = self.sample_near(q, d)
+            if self.valid(s):
+                return s
+        return None
 
     def sample_or_goal(self, goal, goal_bias: float) -> np.ndarray:
         """The goal with probability goal_bias, else a uniform state (OMPL's goal-biased sampling)."""
@@ -288,7 +398,7 @@ class OwnPlanner:
         fast = self.__dict__.get("fast")
         if fast is not None:
             fast.release()
-        self._si = self._mv = None
+        self._si = self._mv = self._batch = None
 
     def __del__(self):
         try:
