@@ -36,7 +36,8 @@ What the base does (so subclasses do not):
     `valid_sample_near(q, d)`, `distance(a, B)`, `steer(a, b, d)` and `Tree`
     (states, parents, subtree removal, linear-scan nearest neighbours in numpy).
 
-`config.incremental` is not honoured: every query grows a fresh tree.
+`config.incremental` is not honoured: every query grows a fresh tree (kept
+as `self.tree` until the next query, for inspection).
 """
 from __future__ import annotations
 

@@ -32,6 +32,7 @@ class EST(OwnPlanner):
     def plan(self, start, goal):
         step = self.range_or_default(self.range)
         tree, grid = Tree(self.space, self.dim), ProjectionGrid(self.space)
+        self.tree = tree
         grid.add(tree.add(start), start)
         goal = np.asarray(goal, dtype=float)
         while not self.stop():

@@ -29,7 +29,7 @@ class LazyRRT(OwnPlanner):
 
     def plan(self, start, goal):
         step = self.range_or_default(self.range)
-        tree = Tree(self.space, self.dim)
+        tree = self.tree = Tree(self.space, self.dim)
         tree.add(start)
         checked = np.zeros(1024, dtype=bool)  # edge parent -> i known valid (the root: its state is)
         checked[0] = True

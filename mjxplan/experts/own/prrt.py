@@ -38,7 +38,7 @@ class pRRT(OwnPlanner):  # noqa: N801 (OMPL's name)
     def plan(self, start, goal):
         step = self.range_or_default(self.range)
         k, space = self.thread_count, self.space
-        tree = Tree(space, self.dim)
+        tree = self.tree = Tree(space, self.dim)
         tree.add(start)
         goal = np.asarray(goal, dtype=float)
         self.batches = 0

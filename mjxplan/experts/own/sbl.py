@@ -64,7 +64,7 @@ class SBL(OwnPlanner):
 
     def plan(self, start, goal):
         step = self.range_or_default(self.range)
-        sides = (_Side(self, start), _Side(self, goal))
+        sides = self.sides = (_Side(self, start), _Side(self, goal))
         self.invalidated = 0
         from_start = True
         while not self.stop():

@@ -110,7 +110,7 @@ class TRRT(OwnPlanner):
             self._k = float(np.mean([self.state_cost(q) for q in self.space.sample(self.rng, TEST_STATE_COUNT)]))
         self.temp, self._failed = self.init_temperature, 0
         self._frontier_count = self._nonfrontier_count = 1
-        tree = Tree(self.space, self.dim)
+        tree = self.tree = Tree(self.space, self.dim)
         cost = [float(self.state_cost(start))]
         tree.add(start)
         while not self.stop():
