@@ -53,8 +53,9 @@ class pRRT(OwnPlanner):  # noqa: N801 (OMPL's name)
             B = np.where((d <= step)[:, None], targets, space.interpolate(A, targets, t))
             ok = self.motions_valid(A, B)
             self.batches += 1
+            at_goal = space.distance(B, goal) <= 1e-9  # OwnPlanner.reached, for the whole batch
             for j in np.flatnonzero(ok):
                 i = tree.add(B[j], int(near[j]))
-                if self.reached(float(space.distance(B[j], goal))):
+                if at_goal[j]:
                     return [tree.q[m] for m in tree.path_to(i)]
         return None
