@@ -193,3 +193,20 @@ def test_kautham_parameters_of_our_planners():
     assert c.params == {"range": 20.0} and not skipped
     c, skipped = kautham_parameters({"name": "omplEST", "parameters": {"Range": "10.0", "Goal Bias": "0.05"}})
     assert c.params == {"range": 10.0, "goal_bias": 0.05} and not skipped
+
+
+@pytest.mark.parametrize("kind", ["Rn", "SE2", "SE3"])
+def test_sample_near_stays_within_the_distance(kind):
+    space = {"Rn": Space("Rn", (0, 0, 0), (4, 4, 4)), "SE2": Space("SE2", (0, 0), (4, 4)),
+             "SE3": Space("SE3", (0, 0, 0), (4, 4, 4))}[kind]
+    robot = Robot("cube", geoms=(box((0.1, 0.1, 0.1)),), mobile={"Rn": "R3", "SE2": "SE2", "SE3": "SE3"}[kind])
+    p = make_expert(Checker(Scene("empty", robot, (), space, (0, 0, 0), (4, 4, 4)), backend="cpu"), cfg("EST"))
+    q = space.normalize(space.sample(np.random.default_rng(1), 1)[0])
+    q[:space.npos] = 0.05  # near a corner: clamped to the bounds
+    S = np.array([p.sample_near(q, 0.3) for _ in range(300)])
+    n = space.npos
+    assert np.all(np.abs(S[:, :n] - q[:n]) <= 0.3 + 1e-12) and np.all(space.in_bounds(S))
+    rot = space.distance(S, q) - np.linalg.norm(S[:, :n] - q[:n], axis=1)  # the rotation part
+    assert np.all(rot <= {"Rn": 1e-12, "SE2": 0.5 * 0.3 + 1e-9, "SE3": 0.3 + 1e-9}[kind])
+    if kind != "Rn":
+        assert rot.max() > 0.05  # it does rotate
