@@ -157,13 +157,23 @@ def test_prrt_extends_a_batch_per_iteration_with_one_batched_check(se2, monkeypa
     assert set(calls) == {8} and len(calls) == p.batches and r.iterations == 8 * p.batches
 
 
-def test_batched_motion_check_agrees_with_the_single_one(se2):
-    p = make_expert(se2, cfg("pRRT"))
+@pytest.mark.parametrize("kind", ["SE2", "SE3"])
+def test_batched_checks_agree_with_the_single_ones(se2, kind):
+    if kind == "SE2":
+        checker = se2
+    else:
+        robot = Robot("rod", geoms=(box((0.3, 0.05, 0.05)),), mobile="SE3")
+        wall = Obstacle("wall", (box((0.1, 1.5, 2.0)),), pos=(2.0, 1.5, 2.0))
+        checker = Checker(Scene("rod", robot, (wall,), Space("SE3", (0, 0, 0), (4, 4, 4)), (0, 0, 0), (4, 4, 4)),
+                          backend="cpu")
+    p = make_expert(checker, cfg("pRRT"))
     rng = np.random.default_rng(0)
-    A, B = se2.space.sample(rng, 64), se2.space.sample(rng, 64)
-    ok_a = se2.valid(A)
-    A, B = A[ok_a], B[ok_a]
-    assert np.array_equal(p.motions_valid(A, B), [p.motion_valid(a, b) for a, b in zip(A, B)])
+    Q = checker.space.sample(rng, 200)
+    ok = checker.valid(Q)
+    assert 0 < ok.sum() < len(Q) and np.array_equal(p.states_valid(Q), ok)  # several model-fulls a call
+    A, B = Q[ok][:60], checker.space.sample(rng, 60)
+    got = p.motions_valid(A, B)
+    assert 0 < got.sum() < len(got) and np.array_equal(got, [p.motion_valid(a, b) for a, b in zip(A, B)])
 
 
 @pytest.mark.parametrize("params, msg", [

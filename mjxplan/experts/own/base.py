@@ -30,11 +30,13 @@ What the base does (so subclasses do not):
   * `stop()`: True once `config.iterations` main-loop iterations are spent
     (when set) or `config.time_limit` has passed;
   * checks: `valid(q)`, `motion_valid(a, b)` (one motion, FastValidity's
-    batched states), `motions_valid(A, B)` (many motions in one batched
-    Checker call, bool[m]);
+    batched states), `motions_valid(A, B)` / `states_valid(Q)` (many motions
+    or states together in FastValidity's multi-copy models, bool[m]); set
+    `batched = True` on a class that uses them (its models compile up front);
   * geometry: `sample()`, `sample_or_goal(goal, bias)`, `sample_near(q, d)`,
     `valid_sample_near(q, d)`, `distance(a, B)`, `steer(a, b, d)` and `Tree`
-    (states, parents, subtree removal, linear-scan nearest neighbours in numpy).
+    (states, parents, subtree removal, exact nearest neighbours: a KD-tree
+    plus a linearly scanned buffer).
 
 `config.incremental` is not honoured: every query grows a fresh tree (kept
 as `self.tree` until the next query, for inspection).
@@ -49,12 +51,12 @@ import numpy as np
 from ...collision.checker import Checker
 from ...errors import UserError
 from ..base import ExpertConfig, PlanResult, validate_config
-from ..fastcheck import FastValidity
+from ..fastcheck import COPIES, FastValidity
 from ..ompl_planners import planner_spec, resolve_planner
 
 _ENDPOINT_TOL = 1e-6
 RANGE_FRACTION = 0.2  # OMPL's SelfConfig::configurePlannerRange: 0.2 * the maximum extent
-BATCH_COPIES = 16  # robot copies of the batched checker's model (motions_valid)
+COPIES_CAP = COPIES[-1]
 
 
 class Tree:
@@ -190,7 +192,7 @@ class OwnPlanner:
     """Base of our planners: the Expert protocol (`solve`, `close`) around a subclass's `plan`."""
 
     name = ""
-    batched = False  # uses motions_valid: its batch checker is compiled with the expert
+    batched = False  # uses motions_valid: its multi-copy models are compiled with the expert
 
     def __init__(self, checker: Checker, config: ExpertConfig):
         setters = validate_config(config)
@@ -203,9 +205,10 @@ class OwnPlanner:
         self.defaults()
         for setter, value in setters:
             getattr(self, setter)(value)
-        self._si = self._batch = None
-        if self.batched:
-            self._make_batch_checker()
+        self._si, self._copy_of = None, {}
+        if self.batched:  # compile the multi-copy models now, not while planning
+            for k in COPIES:
+                self._geom_copy(self.fast.batch(k))
         self._iters, self._budget, self._t_end, self._extra_checks = 0, 0, 0.0, 0
 
     # -- for subclasses --------------------------------------------------------
@@ -241,28 +244,52 @@ class OwnPlanner:
         return self.fast.motion_valid_q(np.asarray(a, dtype=float).tolist(), np.asarray(b, dtype=float).tolist())
 
     def motions_valid(self, A, B) -> np.ndarray:
-        """bool[m] for the motions A[i] -> B[i], all their states checked in one batched call
-        (a CPU Checker twin of the expert's: many robot copies per mj_collision, whatever the
-        expert's own backend, so batch sizes never trigger an MJX compilation)."""
+        """bool[m] for the motions A[i] -> B[i] (A valid by contract), all their states checked
+        together: FastValidity's multi-copy models, one mj_collision per model-full of states,
+        contacts mapped back to their robot copy (hence to their motion)."""
         A, B = np.atleast_2d(np.asarray(A, dtype=float)), np.atleast_2d(np.asarray(B, dtype=float))
         if not len(A):
             return np.zeros(0, dtype=bool)
-        if self._batch is None:
-            self._make_batch_checker()
-        # the states of FastValidity's motion check, k/n for k = 1..n (A is valid by contract)
+        # the states of FastValidity's motion check, k/n for k = 1..n
         n = np.maximum(1, np.ceil(self.space.distance(A, B) / self.fast.step)).astype(np.int64)
         owner = np.repeat(np.arange(len(n)), n)
         first = np.cumsum(n) - n
         t = (np.arange(len(owner)) - first[owner] + 1) / n[owner]
-        ok_state = self._batch.valid(self.space.interpolate(A[owner], B[owner], t))
-        self._extra_checks += len(owner)
+        ok_state = self.states_valid(self.space.interpolate(A[owner], B[owner], t))
         bad = np.zeros(len(n), dtype=bool)
         bad[owner[~ok_state]] = True
         return ~bad
 
-    def _make_batch_checker(self) -> None:
-        self._batch = Checker(self.checker.scene, margin=self.checker.margin, backend="cpu", copies=BATCH_COPIES)
-        self._batch.valid(np.zeros((0, self.dim)))  # compiles its multi-copy model now, not while planning
+    def states_valid(self, Q) -> np.ndarray:
+        """bool[m] for states Q[m, d], a model-full at a time (counted in `checks`)."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        self._extra_checks += len(Q)
+        ok = np.asarray(self.space.in_bounds(Q), dtype=bool)
+        idx = np.flatnonzero(ok)
+        cap = self.fast.batch(COPIES_CAP).copies  # the largest model's (fewer with self-collision)
+        for s in range(0, len(idx), cap):
+            part = idx[s:s + cap]
+            b = self.fast.batch(len(part))
+            b.view[:len(part)] = Q[part]
+            b.view[len(part):] = Q[part[-1]]  # spare copies repeat a state of the pass
+            if b.run():
+                continue
+            copy = self._geom_copy(b)[b.data.contact.geom[:b.data.ncon]].max(axis=1)
+            ok[part[np.unique(copy[(copy >= 0) & (copy < len(part))])]] = False
+        return ok
+
+    def _geom_copy(self, b) -> np.ndarray:
+        """[ngeom] robot copy of each geom of a FastValidity batch model (-1: obstacles), as compile_scene's."""
+        got = self._copy_of.get(id(b))
+        if got is None:
+            m = b.model
+            got = np.full(m.ngeom, -1, dtype=np.int64)
+            for g in range(m.ngeom):
+                name = m.body(m.geom_bodyid[g]).name
+                if name.startswith("r") and "_" in name and name[1:name.index("_")].isdigit():
+                    got[g] = int(name[1:name.index("_")])
+            self._copy_of[id(b)] = got
+        return got
 
     def sample(self) -> np.ndarray:
         return self.space.sample(self.rng, 1)[0]
@@ -399,7 +426,8 @@ class OwnPlanner:
         fast = self.__dict__.get("fast")
         if fast is not None:
             fast.release()
-        self._si = self._mv = self._batch = None
+        self._si = self._mv = None
+        self._copy_of = {}
 
     def __del__(self):
         try:
