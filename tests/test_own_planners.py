@@ -220,3 +220,17 @@ def test_sample_near_stays_within_the_distance(kind):
     assert np.all(rot <= {"Rn": 1e-12, "SE2": 0.5 * 0.3 + 1e-9, "SE3": 0.3 + 1e-9}[kind])
     if kind != "Rn":
         assert rot.max() > 0.05  # it does rotate
+
+
+def test_solve_a_geometric_file_with_a_planner_named_like_a_control_one():
+    from pathlib import Path
+
+    from mjxplan.kautham.solve import solve_problem
+
+    maze = Path(__file__).resolve().parents[2] / "shared" / "kautham-more" / "demos" / "OMPL_geo_demos" / \
+        "Cube_Maze_R2" / "OMPL_pRRT_bigcube-maze2D_R2.xml"
+    if not maze.is_file():
+        pytest.skip("../shared/kautham-more is absent")
+    for name in ("EST", "RRT"):  # also control planners' names: a geometric file keeps the geometric expert
+        p = solve_problem(maze, planner=name, iterations=5, time_limit=10.0)
+        assert p.config.planner == name and not p.result.solved and p.result.iterations >= 5

@@ -21,9 +21,13 @@ def solve_problem(path_or_scene, planner: str | None = None, time_limit: float |
         raise UserError(f"{p.source or p._scene.name}: the problem has no query (<Queries><Query>)")
     meta = p._scene.meta.get("planner") or {}
     from ..experts.control import control_planner_names
+    from ..experts.ompl_planners import PLANNERS
     from .planners import KAUTHAM_PLANNERS
 
-    if (planner is None and meta.get("name") in KAUTHAM_PLANNERS) or (planner in control_planner_names()):
+    control_file = meta.get("name") in KAUTHAM_PLANNERS
+    # RRT, EST, KPIECE1 name both a control and a geometric planner: the problem's kind decides
+    geometric = planner in PLANNERS and not (control_file or p._scene.meta.get("control"))
+    if (planner is None and control_file) or (planner in control_planner_names() and not geometric):
         return _solve_control(p, meta, planner, time_limit, iterations, params)
     from ..experts.grid import GRID_PLANNERS
     from .ode_planners import ODE_PLANNERS
