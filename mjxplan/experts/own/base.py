@@ -110,7 +110,11 @@ class Tree:
 
     def distances(self, q, lo: int = 0) -> np.ndarray:
         """Distance of nodes lo.. to q (inf for removed nodes)."""
-        d = self.space.distance(self.q[lo:self.n], np.asarray(q))
+        if self.space.kind == "Rn":  # the hot path: plain Euclidean, no dispatch
+            diff = self.q[lo:self.n] - q
+            d = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        else:
+            d = self.space.distance(self.q[lo:self.n], np.asarray(q))
         if self.removed:
             d = np.where(self.alive[lo:self.n], d, np.inf)
         return d
@@ -150,7 +154,10 @@ class Tree:
             return -1, math.inf
         pos = q[:self.space.npos]
         if self.space.kind == "Rn":
-            k = 1 if not self.removed else 4
+            dd, jj = self._kd.query(pos)
+            if self.alive[self._kd_idx[jj]]:
+                return int(self._kd_idx[jj]), float(dd)
+            k = 8
             while True:  # nodes removed since the build are skipped
                 k = min(k, len(self._kd_idx))
                 dd, jj = self._kd.query(pos, k=k)
@@ -202,6 +209,7 @@ class OwnPlanner:
         self.dim = self.space.dim
         self.max_extent = float(self.space.max_extent)
         self.rng = np.random.default_rng(0)
+        self._samples, self._drawn = np.zeros((0, self.dim)), 0
         self.defaults()
         for setter, value in setters:
             getattr(self, setter)(value)
@@ -292,7 +300,11 @@ class OwnPlanner:
         return got
 
     def sample(self) -> np.ndarray:
-        return self.space.sample(self.rng, 1)[0]
+        """A uniform state (drawn from the query's Generator 256 at a time: numpy calls cost more than the draw)."""
+        if self._drawn >= len(self._samples):
+            self._samples, self._drawn = self.space.sample(self.rng, 256), 0
+        self._drawn += 1
+        return self._samples[self._drawn - 1].copy()
 
     def sample_near(self, q, d: float) -> np.ndarray:
         """A uniform state near q (OMPL's sampleUniformNear): each position coordinate within d
@@ -332,10 +344,15 @@ class OwnPlanner:
 
     def steer(self, a, b, max_distance: float) -> np.ndarray:
         """b, or the state max_distance from a towards b when b is farther."""
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        if self.space.kind == "Rn":  # the hot path: straight lines, no dispatch
+            diff = b - a
+            d = math.sqrt(float(diff @ diff))
+            return b.copy() if d <= max_distance else a + diff * (max_distance / d)
         d = float(self.distance(a, b))
         if d <= max_distance:
-            return np.array(b, dtype=float)
-        return self.space.interpolate(np.asarray(a, dtype=float), np.asarray(b, dtype=float), max_distance / d)
+            return b.copy()
+        return self.space.interpolate(a, b, max_distance / d)
 
     @staticmethod
     def reached(d: float) -> bool:
@@ -366,6 +383,7 @@ class OwnPlanner:
         if not self.valid(goal):
             return PlanResult(None, False, math.inf, 0.0, "invalid_goal", self.checks - c0)
         self.rng = np.random.default_rng([seed % 2**63, 0x6D6A78])
+        self._samples, self._drawn = np.zeros((0, self.dim)), 0
         self._iters, self._budget = 0, int(self.config.iterations)
         t0 = time.perf_counter()
         self._t_end = t0 + float(self.config.time_limit)
