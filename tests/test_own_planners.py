@@ -142,8 +142,11 @@ def test_est_and_sbl_cross_a_narrow_passage(name):
     checker = Checker(narrow_r2(), backend="cpu")
     start, goal = np.array([1.0, 0.5]), np.array([3.0, 0.5])
     assert not checker.motions_valid(start, goal, RES)[0]
-    r = make_expert(checker, cfg(name, params={"range": 0.5})).solve(start, goal, seed=0)
+    e = make_expert(checker, cfg(name, params={"range": 0.5}))
+    r = e.solve(start, goal, seed=0)
     assert r.solved and dense_ok(checker, r.path)  # the gap is the only way across
+    if name == "SBL":  # lazy: edges through the wall were added unchecked, then found invalid and cut
+        assert e.invalidated > 0
 
 
 def test_prrt_extends_a_batch_per_iteration_with_one_batched_check(se2, monkeypatch):
@@ -234,3 +237,15 @@ def test_solve_a_geometric_file_with_a_planner_named_like_a_control_one():
     for name in ("EST", "RRT"):  # also control planners' names: a geometric file keeps the geometric expert
         p = solve_problem(maze, planner=name, iterations=5, time_limit=10.0)
         assert p.config.planner == name and not p.result.solved and p.result.iterations >= 5
+
+
+def test_catalogue_lists_them_as_ours():
+    from mjxplan.kautham.catalog import catalog
+
+    rows = {r["kautham"]: r for r in catalog()}
+    for name in OURS:
+        r = rows["ompl" + name]
+        assert r["runs"] == f"mjxplan {name}" and r["note"].startswith("ours") and "substitute" not in r["note"]
+        assert "_Incremental (0/1)" in r["ignores"] and "Range" in r["honours"]
+    assert "Thread Count" in rows["omplpRRT"]["honours"] and "Max States Failed" in rows["omplTRRT"]["honours"]
+    assert rows["omplRRTStarPMD"]["note"].startswith("substitute")

@@ -82,13 +82,8 @@ class SBL(OwnPlanner):
             o = cell[int(self.rng.integers(len(cell)))]
             c = side.add(other.tree.q[o], i)  # the connection, an edge new -> other's node
             if self._branch_valid(side, c) and self._branch_valid(other, o):
-                mine = [side.tree.q[j] for j in side.tree.path_to(i)]
-                theirs = [other.tree.q[j] for j in side_path_reversed(other.tree, o)]
+                mine = [side.tree.q[j] for j in side.tree.path_to(i)]  # root .. new
+                theirs = [other.tree.q[j] for j in other.tree.path_to(o)[::-1]]  # connection .. other root
                 path = mine + theirs
                 return path if here else path[::-1]
         return None
-
-
-def side_path_reversed(tree: Tree, i: int) -> list[int]:
-    """Indices i .. root."""
-    return tree.path_to(i)[::-1]
