@@ -43,6 +43,7 @@ as `self.tree` until the next query, for inspection).
 """
 from __future__ import annotations
 
+import logging
 import math
 import time
 
@@ -57,6 +58,7 @@ from ..ompl_planners import planner_spec, resolve_planner
 _ENDPOINT_TOL = 1e-6
 RANGE_FRACTION = 0.2  # OMPL's SelfConfig::configurePlannerRange: 0.2 * the maximum extent
 COPIES_CAP = COPIES[-1]
+_WARNED: set = set()
 
 
 class Tree:
@@ -210,6 +212,10 @@ class OwnPlanner:
         self.max_extent = float(self.space.max_extent)
         self.rng = np.random.default_rng(0)
         self._samples, self._drawn = np.zeros((0, self.dim)), 0
+        if config.incremental and self.name not in _WARNED:
+            _WARNED.add(self.name)
+            logging.getLogger("mjxplan").warning("planner %s (ours): incremental is not honoured; every query "
+                                                 "grows a fresh tree", self.name)
         self.defaults()
         for setter, value in setters:
             getattr(self, setter)(value)
