@@ -7,7 +7,8 @@ import pytest
 from mjxplan.collision.checker import Checker
 from mjxplan.errors import UserError
 from mjxplan.experts import ExpertConfig, make_expert, planner_spec, resolve_planner
-from mjxplan.experts.own.base import OwnPlanner, Tree
+from mjxplan.experts.own.base import OwnPlanner
+from mjxplan.experts.own.tree import Tree
 from mjxplan.experts.own.prrt import pRRT
 from mjxplan.experts.own.trrt import TRRT
 from mjxplan.kautham.planners import kautham_parameters
@@ -249,3 +250,21 @@ def test_catalogue_lists_them_as_ours():
         assert "_Incremental (0/1)" in r["ignores"] and "Range" in r["honours"]
     assert "Thread Count" in rows["omplpRRT"]["honours"] and "Max States Failed" in rows["omplTRRT"]["honours"]
     assert rows["omplRRTStarPMD"]["note"].startswith("substitute")
+
+
+@pytest.mark.parametrize("kind", ["Rn", "SE2", "SE3"])
+def test_tree_nearest_is_exact_with_kd_tree_buffer_and_removals(kind):
+    space = {"Rn": Space("Rn", (0, 0, 0), (1, 1, 1)), "SE2": Space("SE2", (0, 0), (4, 4)),
+             "SE3": Space("SE3", (0, 0, 0), (1, 1, 1))}[kind]
+    rng = np.random.default_rng(0)
+    t = Tree(space, space.dim)
+    wrong = 0
+    for i, x in enumerate(space.sample(rng, 1500)):  # past several KD-tree rebuilds
+        t.add(x, -1 if i == 0 else int(rng.integers(i)))
+        if i % 97 == 50:
+            t.remove(int(rng.integers(1, i)))
+        if i % 5 == 0:
+            q = space.sample(rng, 1)[0]
+            d = t.distances(q)
+            wrong += abs(d[t.nearest(q)] - d.min()) > 1e-12
+    assert wrong == 0 and t.removed > 0 and t._kd_m > 0

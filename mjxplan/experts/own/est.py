@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import OwnPlanner, Tree
+from .base import OwnPlanner
+from .tree import Tree
 from .projection import ProjectionGrid
 
 

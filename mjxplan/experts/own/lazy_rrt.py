@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import OwnPlanner, Tree
+from .base import OwnPlanner
+from .tree import Tree
 
 
 class LazyRRT(OwnPlanner):

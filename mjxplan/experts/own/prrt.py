@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import OwnPlanner, Tree
+from .base import OwnPlanner
+from .tree import Tree
 
 
 class pRRT(OwnPlanner):  # noqa: N801 (OMPL's name)

@@ -27,7 +27,8 @@ import math
 
 import numpy as np
 
-from .base import RANGE_FRACTION, OwnPlanner, Tree
+from .base import RANGE_FRACTION, OwnPlanner
+from .tree import Tree
 
 COST_RANGE_FRACTION = 0.1  # OMPL's magic::COST_MAX_MOTION_LENGTH_AS_SPACE_EXTENT_FRACTION
 TEST_STATE_COUNT = 1000  # OMPL's magic::TEST_STATE_COUNT (k_constant's samples)
