@@ -68,6 +68,13 @@ PLANNERS: dict[str, PlannerInfo] = {p.name: p for p in (
     # ours (experts/own): OMPL's algorithms that the wheel does not construct
     PlannerInfo("LazyRRT", impl="mjxplan.experts.own.lazy_rrt:LazyRRT",
                 note="ours: OMPL's LazyRRT algorithm (experts/own/lazy_rrt.py)"),
+    # ours: Kautham's synergy-guided planners (experts/own/fos_planners.py); they need a synergy tree
+    PlannerInfo("FOSRRTstar", optimizing=True, impl="mjxplan.experts.own.fos_planners:FOSRRTstar",
+                note="ours: Kautham's omplFOSRRTStar, RRT* on the synergy tree's upstream cost"),
+    PlannerInfo("FOSRRT", impl="mjxplan.experts.own.fos_planners:FOSRRT",
+                note="ours: Kautham's omplFOSRRT, RRT with synergy-shaped extensions"),
+    PlannerInfo("FOSTRRT", impl="mjxplan.experts.own.fos_planners:FOSTRRT",
+                note="ours: Kautham's omplFOSTRRT, its TRRT on the synergy alignment cost"),
 )}
 
 # Kautham's <Name> values (src/problem/problem.cpp, Problem::createPlanner) for geometric
@@ -83,6 +90,9 @@ KAUTHAM_ALIASES: dict[str, str] = {
     "omplKPIECE": "KPIECE1",
     "omplBKPIECE": "KPIECE1",
     "omplLazyRRT": "LazyRRT",
+    "omplFOSRRTStar": "FOSRRTstar",
+    "omplFOSRRT": "FOSRRT",
+    "omplFOSTRRT": "FOSTRRT",
 }
 # Kautham planners the wheel does not construct, run as the nearest planner it has, with a
 # logged warning naming the difference (the run is the substitute's, not the named algorithm):
@@ -91,16 +101,12 @@ KAUTHAM_ALIASES: dict[str, str] = {
 #   omplLazyRRT   -> RRT        LazyRRT defers edge checks until a path is found; RRT checks eagerly
 #   omplTRRT      -> RRT        no cost-map transition test (TRRT on a constant cost map is RRT)
 #   omplEST, omplSBL -> RRT, RRTConnect  tree expansion by density / lazy bidirectional: substitutes
-#   omplFOSRRTStar, omplFOSRRT, omplFOSTRRT -> RRTstar / RRT  the synergy tree's sampling bias is ignored
 SUBSTITUTES: dict[str, tuple[str, str]] = {
     "omplpRRT": ("RRT", "single-threaded RRT (pRRT's algorithm is RRT with parallel tree growth)"),
     "omplRRTStarPMD": ("RRTstar", "RRT* with path length (Kautham's PMD cost is not available)"),
     "omplTRRT": ("RRT", "RRT without TRRT's cost-map transition test"),
     "omplEST": ("RRT", "RRT instead of EST's density-guided expansion"),
     "omplSBL": ("RRTConnect", "RRTConnect instead of SBL's lazy bidirectional search"),
-    "omplFOSRRTStar": ("RRTstar", "RRT* without the synergy tree's sampling bias"),
-    "omplFOSRRT": ("RRT", "RRT without the synergy tree's sampling bias"),
-    "omplFOSTRRT": ("RRT", "RRT without the synergy tree's sampling bias"),
 }
 # Kautham planners without a counterpart: named in the error message.
 KAUTHAM_UNSUPPORTED = ("omplcRRT", "omplcRRTf16", "omplODERRTPlanner", "omplODEKPIECEPlanner",
@@ -131,7 +137,7 @@ OMPL_NAMES: dict[str, str] = {
     "FailedExpansionCellScoreFactor": "failed_expansion_score_factor",
 }
 _NOT_PARAMS = {"Name", "ProblemDefinition", "ProjectionEvaluator", "DefaultConnectionStrategy"}
-_TYPES = {"bool": bool, "int": int, "float": float}
+_TYPES = {"bool": bool, "int": int, "float": float, "str": str}  # str: our planners' file paths
 
 
 @dataclass(frozen=True)
@@ -142,6 +148,10 @@ class Param:
 
     def coerce(self, value, planner: str):
         """A Python value of the setter's type, from a number, bool or string."""
+        if self.type is str:
+            if not isinstance(value, str) or not value.strip():
+                raise UserError(f"planner {planner}: parameter {self.name!r} needs a file path, got {value!r}")
+            return value
         try:
             if self.type is bool:
                 if isinstance(value, str):

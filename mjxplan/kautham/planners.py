@@ -12,6 +12,11 @@ sets `<Parameter name="...">value</Parameter>`s. Kautham's own names map as:
   minValidPathFraction    -> params min_valid_path_fraction
   failedExpansionScoreFactor -> params failed_expansion_score_factor
   Optimize none(0)/dist(1)/clear(2)/PMD(3) = 1 -> objective path_length
+  <SynergyTree synergyTree=file> -> params synergy_tree (the FOS planners; path resolved beside the problem)
+  PMD Bias, Time Step     -> params pmd_bias, time_step (FOSRRT)
+  Admissible Cost2Come (0/1) -> params use_admissible_heuristic
+  Init Temp, Min Temp, Temp Change Factor, Max States Failed, Frontier Threshold, Frontier Node Ratio,
+  K Constant              -> the TRRT parameters of the same names (init_temperature, ...)
   _Speed Factor, Cspace Drawn -> ignored (Kautham's GUI animation and drawing)
   Sampler 0(r) 1(h) 2(sdk) 3(g) 4(gl) -> sampler uniform / halton / sdk / gaussian / obstacle_based
                           (experts.samplers: OMPL valid-state samplers, ours where the wheel lacks them)
@@ -41,6 +46,11 @@ PLANNER = {
     "range": "range", "goal bias": "goal_bias", "delaycc (0/1)": "delay_collision_checking",
     "maxnearestneighbors": "max_nearest_neighbors", "minvalidpathfraction": "min_valid_path_fraction",
     "failedexpansionscorefactor": "failed_expansion_score_factor",
+    # Kautham's FOS planners (experts/own/fos_planners.py) and its TRRT
+    "pmd bias": "pmd_bias", "time step": "time_step", "admissible cost2come (0/1)": "use_admissible_heuristic",
+    "max states failed": "max_states_failed", "temp change factor": "temp_change_factor",
+    "min temp": "min_temperature", "init temp": "init_temperature", "frontier threshold": "frontier_threshold",
+    "frontier node ratio": "frontier_node_ratio", "k constant": "k_constant",
 }
 DISPLAY_ONLY = {"speed factor", "cspace drawn"}
 OBJECTIVE = "optimize none(0)/dist(1)/clear(2)/pmd(3)"
@@ -111,6 +121,11 @@ def kautham_parameters(planner_meta: dict, base: ExpertConfig | None = None) -> 
         raise UserError("Kautham problem: <Planner><Parameters> has no <Name>")
     cfg = kautham_defaults(str(planner_meta["name"]).strip(), base)
     skipped: list[str] = []
+    tree = planner_meta.get("synergy_tree")  # <SynergyTree synergyTree=...>, resolved by reading._read_planner
+    if tree and "synergy_tree" in planner_spec(cfg.planner).params:
+        cfg = replace(cfg, params={**cfg.params, "synergy_tree": str(tree)})
+    elif tree:
+        skipped.append("SynergyTree")
     for raw, value in (planner_meta.get("parameters") or {}).items():
         new = apply_kautham_parameter(cfg, raw, value, strict=False)
         if new is None or (new is cfg and _key(raw) not in DISPLAY_ONLY):

@@ -164,7 +164,7 @@ def load(path, models_dir=None) -> Scene:
             omaps[-1]["static"] = True
 
     queries = _read_queries(root, source, rnames, onames)
-    planner = _read_planner(root, source)
+    planner = _read_planner(root, source, path, roots)
 
     # obstacles at the first query's InitObs
     init_obs = queries[0]["init_obs"] if queries else [0.5] * len(onames)

@@ -282,12 +282,22 @@ def _read_queries(root, source: str, rnames: list[str], onames: list[str]) -> li
     return out
 
 
-def _read_planner(root, source: str) -> dict:
+def _read_planner(root, source: str, problem: Path | None = None, roots=()) -> dict:
     params = root.find("Planner/Parameters")
     if params is None:
         return {}
     name_el = params.find("Name")
     out = {"name": (name_el.text or "").strip() if name_el is not None else "", "parameters": {}}
+    tree_el = params.find("SynergyTree")  # Kautham's FOS planners: <SynergyTree synergyTree="controls/x.xml"/>
+    if tree_el is not None and (tree_el.get("synergyTree") or "").strip() and problem is not None:
+        ref = tree_el.get("synergyTree").strip()
+        p = Path(ref)
+        cand = p if p.is_absolute() else problem.parent / p  # beside the problem, as its <Controls>
+        where = f"line {tree_el.sourceline}: <SynergyTree synergyTree={ref!r}>"
+        models.check_inside(cand, roots, source, where)
+        if not cand.is_file():
+            raise UserError(f"{source}: {where}: synergy tree file not found (looked for {cand})")
+        out["synergy_tree"] = str(cand.resolve())
     for p in params.findall("Parameter"):
         pname = p.get("name")
         if not pname:

@@ -36,8 +36,8 @@ def solve_problem(path_or_scene, planner: str | None = None, time_limit: float |
         p._planner_error = None
         if meta.get("name"):
             # the file's parameters carry over where the new planner has them
-            p.config = kautham_parameters({"name": resolve_planner(planner),
-                                           "parameters": meta.get("parameters", {})}, p.config)[0]
+            p.config = kautham_parameters({"name": resolve_planner(planner), "parameters": meta.get("parameters", {}),
+                                           "synergy_tree": meta.get("synergy_tree")}, p.config)[0]
         else:
             p.config = replace(p.config, planner=resolve_planner(planner), params={})
     for k, v in (params or {}).items():

@@ -1,0 +1,284 @@
+"""Kautham's synergy-guided planners, our implementation: FOSRRTstar, FOSRRT, FOSTRRT.
+
+Written after Kautham's sources (src/planner/omplg: omplFOSRRTStarplanner, FOSRRT, omplFOSTRRTplanner,
+TRRT, the FOS objectives); not their code. Each takes the synergy tree from the `synergy_tree`
+parameter (a file path; `mjxplan solve` fills it from the problem's `<SynergyTree synergyTree=.../>`,
+resolved against the problem's folder) and plans in an Rn space of the tree's dimension.
+
+* FOSRRTstar (Kautham's omplFOSRRTStar): RRT* (k-nearest by default, OMPL's RRTstar defaults)
+  minimising the upstream cost of `fos.upstream_cost` instead of length. Like OMPL's RRT* under an
+  objective that is never satisfied, it refines until the budget (iterations or time) is spent and
+  returns the cheapest path to the goal. `use_admissible_heuristic` is accepted for Kautham's
+  "Admissible Cost2Come" and, as in OMPL without pruning or rejection sampling, changes nothing.
+* FOSRRT (omplFOSRRT): RRT whose extensions are shaped by the synergy of q_near's cell
+  (`fos.fos_steer`) with probability `pmd_bias` (1), plain RRT steps otherwise; `time_step` (1)
+  scales the synergy velocities. As Kautham's, the shaped step is not limited to `range`.
+* FOSTRRT (omplFOSTRRT): Kautham's own TRRT (not OMPL's current one) on the alignment objective
+  (`fos.alignment_cost`): a new motion passes a Metropolis test on its cost slope, exp(-slope /
+  (k_constant * T)), the temperature T falling by temp_change_factor on success and rising by it
+  after max_states_failed failures; a minimum-expansion control limits refinement nodes. Until the
+  tree enters the position synergy's box the cost is the distance to that box. Defaults are
+  Kautham's: range 0 (0.02 x the space's extent), k_constant 0 (the objective's average state
+  cost, 0.05), init_temperature 1e-5, temp_change_factor 2, max_states_failed 10,
+  frontier_threshold 0 (0.01 x the extent), frontier_node_ratio 0.1.
+
+Reported costs (PlanResult.cost) are path lengths, as for every geometric expert; `fos_cost` holds
+the last solution's cost under the planner's own objective.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .base import OwnPlanner, Tree
+from .fos import alignment_cost, fos_steer, load_tree, upstream_cost, zos_distance
+
+_AVERAGE_STATE_COST = 0.05  # FOSOptimizationObjective::stateCost, a constant: TRRT's automatic k_constant
+_COST_RANGE_FRACTION = 0.1  # OMPL's magic COST_MAX_MOTION_LENGTH_AS_SPACE_EXTENT_FRACTION (TRRT's range)
+
+
+class _Guided(OwnPlanner):
+    """A planner guided by a synergy tree: the `synergy_tree` parameter, required."""
+
+    def __init__(self, checker, config):
+        self.tree = None
+        super().__init__(checker, config)
+        if self.tree is None:
+            self.close()
+            load_tree("", self.space, self.name)  # raises the one-line "needs a synergy tree" error
+        self.fos_cost = math.inf
+
+    def setSynergyTree(self, value: str) -> None:  # noqa: N802 (setter names are the parameters)
+        self.tree = load_tree(value, self.space, self.name)
+
+    def setRange(self, value: float) -> None:  # noqa: N802
+        self.range = self.positive("range", value, zero_ok=True)
+
+    def setGoalBias(self, value: float) -> None:  # noqa: N802
+        self.goal_bias = self.positive("goal_bias", value, zero_ok=True, most=1.0)
+
+    def _path(self, tree: Tree, i: int) -> list:
+        return [tree.q[j].copy() for j in tree.path_to(i)]
+
+
+class FOSRRTstar(_Guided):
+    name = "FOSRRTstar"
+
+    def defaults(self) -> None:
+        self.range, self.goal_bias = 0.0, 0.05
+        self.rewire_factor, self.k_nearest, self.delay_cc, self.admissible = 1.1, True, True, True
+
+    def setRewireFactor(self, value: float) -> None:  # noqa: N802
+        self.rewire_factor = self.positive("rewire_factor", value)
+
+    def setKNearest(self, value: bool) -> None:  # noqa: N802
+        self.k_nearest = bool(value)
+
+    def setDelayCC(self, value: bool) -> None:  # noqa: N802
+        self.delay_cc = bool(value)
+
+    def setAdmissibleCostToCome(self, value: bool) -> None:  # noqa: N802
+        self.admissible = bool(value)  # only OMPL's pruning/rejection use it; neither is on here
+
+    def _neighbours(self, tree: Tree, q, near: int, step: float) -> np.ndarray:
+        n, d = tree.n, self.dim
+        dist = tree.distances(q)
+        if self.k_nearest:
+            k = min(n, int(math.ceil(self.rewire_factor * (math.e + math.e / d) * math.log(n + 1))))
+            nbh = np.argpartition(dist, k - 1)[:k] if k < n else np.arange(n)
+        else:  # OMPL's r_rrt with the space's bounding box as its measure
+            measure = float(np.prod(np.subtract(self.space.high, self.space.low)))
+            ball = math.pi ** (d / 2) / math.gamma(d / 2 + 1)
+            r_rrt = self.rewire_factor * 2 * (1 + 1 / d) ** (1 / d) * (measure / ball) ** (1 / d)
+            r = min(step, r_rrt * (math.log(n + 1) / (n + 1)) ** (1 / d))
+            nbh = np.flatnonzero(dist <= r)
+        if near not in nbh:
+            nbh = np.append(nbh, near)
+        return nbh
+
+    def plan(self, start, goal):
+        step = self.range_or_default(self.range)
+        seg = self.config.resolution * self.max_extent
+        tree = Tree(self.space, self.dim)
+        tree.add(start)
+        cost = np.zeros(1024)
+        children: list[list[int]] = [[]]
+        goals: list[int] = []
+        while not self.stop():
+            target = self.sample_or_goal(goal, self.goal_bias)
+            near = tree.nearest(target)
+            q = self.steer(tree.q[near], target, step)
+            if not self.motion_valid(tree.q[near], q):
+                continue
+            nbh = self._neighbours(tree, q, near, step)
+            Q = np.broadcast_to(q, (len(nbh), self.dim))
+            through = cost[nbh] + upstream_cost(self.tree, tree.q[nbh], Q, seg)
+            parent = -1
+            if self.delay_cc:  # cheapest first; the first valid motion wins
+                for o in np.argsort(through, kind="stable"):
+                    j = int(nbh[o])
+                    if j == near or self.motion_valid(tree.q[j], q):
+                        parent, c_new = j, float(through[o])
+                        break
+            else:
+                ok = self.motions_valid(tree.q[nbh], Q) | (nbh == near)
+                o = int(np.argmin(np.where(ok, through, np.inf)))
+                parent, c_new = int(nbh[o]), float(through[o])
+            i = tree.add(q, parent)
+            if i >= len(cost):
+                cost = np.concatenate([cost, np.zeros_like(cost)])
+            cost[i] = c_new
+            children.append([])
+            children[parent].append(i)
+            # rewire: neighbours that become cheaper through the new state
+            others = nbh[nbh != parent]
+            if len(others):
+                via = c_new + upstream_cost(self.tree, np.broadcast_to(q, (len(others), self.dim)),
+                                            tree.q[others], seg)
+                better = via < cost[others] - 1e-12
+                if better.any():
+                    cand, cvia = others[better], via[better]
+                    ok = self.motions_valid(np.broadcast_to(q, (len(cand), self.dim)), tree.q[cand])
+                    for j, cj in zip(cand[ok], cvia[ok]):
+                        j = int(j)
+                        children[int(tree.parent[j])].remove(j)
+                        tree.parent[j] = i
+                        children[i].append(j)
+                        delta = cj - cost[j]
+                        stack = [j]
+                        while stack:  # the subtree's costs-to-come drop with it
+                            k = stack.pop()
+                            cost[k] += delta
+                            stack.extend(children[k])
+            if self.reached(float(self.distance(q, goal))):
+                goals.append(i)
+        if not goals:
+            return None
+        best = min(goals, key=lambda g: cost[g])
+        self.fos_cost = float(cost[best])
+        return self._path(tree, best)
+
+
+class FOSRRT(_Guided):
+    name = "FOSRRT"
+
+    def defaults(self) -> None:
+        self.range, self.goal_bias, self.time_step, self.pmd_bias = 0.0, 0.05, 1.0, 1.0
+
+    def setTimeStep(self, value: float) -> None:  # noqa: N802
+        self.time_step = self.positive("time_step", value)
+
+    def setPMDBias(self, value: float) -> None:  # noqa: N802
+        self.pmd_bias = self.positive("pmd_bias", value, zero_ok=True, most=1.0)
+
+    def plan(self, start, goal):
+        step = self.range_or_default(self.range)
+        tree = Tree(self.space, self.dim)
+        tree.add(start)
+        rng = self.rng
+        while not self.stop():
+            if rng.random() < self.pmd_bias:
+                to_goal = rng.random() < self.goal_bias
+                target = np.array(goal, dtype=float) if to_goal else self.sample()
+                near = tree.nearest(target)
+                if not to_goal or float(self.distance(tree.q[near], target)) > step:
+                    q = fos_steer(self.tree, rng, target, tree.q[near], step, self.time_step)
+                else:
+                    q = target
+            else:
+                target = self.sample_or_goal(goal, self.goal_bias)
+                near = tree.nearest(target)
+                q = self.steer(tree.q[near], target, step)
+            if not self.motion_valid(tree.q[near], q):
+                continue
+            i = tree.add(q, near)
+            if self.reached(float(self.distance(q, goal))):
+                path = self._path(tree, i)
+                self.fos_cost = float(sum(upstream_cost(self.tree, np.array(path[:-1]), np.array(path[1:]),
+                                                        self.config.resolution * self.max_extent)))
+                return path
+        return None
+
+
+class FOSTRRT(_Guided):
+    name = "FOSTRRT"
+
+    def defaults(self) -> None:
+        self.range, self.goal_bias = 0.0, 0.05
+        self.frontier_threshold, self.k_constant, self.max_states_failed = 0.0, 0.0, 10
+        self.temp_change_factor, self.min_temperature, self.init_temperature = 2.0, 1e-9, 1e-5
+        self.frontier_node_ratio = 0.1
+
+    def setMaxStatesFailed(self, value: int) -> None:  # noqa: N802
+        self.max_states_failed = int(value)
+
+    def setTempChangeFactor(self, value: float) -> None:  # noqa: N802
+        self.temp_change_factor = self.positive("temp_change_factor", value)
+
+    def setMinTemperature(self, value: float) -> None:  # noqa: N802
+        self.min_temperature = self.positive("min_temperature", value, zero_ok=True)
+
+    def setInitTemperature(self, value: float) -> None:  # noqa: N802
+        self.init_temperature = self.positive("init_temperature", value)
+
+    def setFrontierThreshold(self, value: float) -> None:  # noqa: N802
+        self.frontier_threshold = self.positive("frontier_threshold", value, zero_ok=True)
+
+    def setFrontierNodeRatio(self, value: float) -> None:  # noqa: N802
+        self.frontier_node_ratio = self.positive("frontier_node_ratio", value, zero_ok=True)
+
+    def setKConstant(self, value: float) -> None:  # noqa: N802
+        self.k_constant = self.positive("k_constant", value, zero_ok=True)
+
+    def plan(self, start, goal):
+        ext = self.max_extent
+        step = self.range if self.range > 0 else 0.2 * ext * _COST_RANGE_FRACTION
+        frontier = self.frontier_threshold if self.frontier_threshold > 0 else 0.01 * ext
+        kc = self.k_constant if self.k_constant > 0 else _AVERAGE_STATE_COST
+        temp, failed, n_front, n_nonfront = self.init_temperature, 0, 1, 1
+        in_box = zos_distance(self.tree, start) < np.finfo(float).eps
+        tree = Tree(self.space, self.dim)
+        tree.add(start)
+        rng = self.rng
+        while not self.stop():
+            target = self.sample_or_goal(goal, self.goal_bias)
+            near = tree.nearest(target)
+            d_rand = float(self.distance(tree.q[near], target))
+            q = self.steer(tree.q[near], target, step)
+            d = min(d_rand, step)
+            if not self.motion_valid(tree.q[near], q):
+                continue
+            # minimum expansion control: few nodes that only refine explored regions
+            if d_rand > frontier:
+                n_front += 1
+            elif n_nonfront / n_front > self.frontier_node_ratio:
+                failed += 1
+                continue
+            else:
+                n_nonfront += 1
+            c = alignment_cost(self.tree, tree.q[near], q) if in_box else zos_distance(self.tree, q) * d
+            slope = c / d if d > 0 else 0.0
+            p = math.exp(-slope / (kc * temp)) if slope > 0 else 1.0
+            if rng.random() <= p:  # Metropolis transition test on the cost slope
+                if temp > self.min_temperature:
+                    temp = max(temp / self.temp_change_factor, self.min_temperature)
+                failed = 0
+            else:
+                if failed >= self.max_states_failed:
+                    temp *= self.temp_change_factor
+                    failed = 0
+                else:
+                    failed += 1
+                continue
+            i = tree.add(q, near)
+            if not in_box and c < np.finfo(float).eps * d:
+                in_box, temp = True, self.init_temperature
+            if self.reached(float(self.distance(q, goal))):
+                path = self._path(tree, i)
+                self.fos_cost = float(sum(alignment_cost(self.tree, a, b) for a, b in zip(path[:-1], path[1:])))
+                return path
+        return None
+
+
+__all__ = ["FOSRRT", "FOSRRTstar", "FOSTRRT"]
