@@ -12,7 +12,11 @@ from ..experts.ompl_planners import KAUTHAM_ALIASES, SUBSTITUTES, planner_spec
 
 _KAUTHAM_NAMES = {"range": "Range", "goal bias": "Goal Bias", "delaycc (0/1)": "DelayCC (0/1)",
                   "maxnearestneighbors": "MaxNearestNeighbors", "minvalidpathfraction": "minValidPathFraction",
-                  "failedexpansionscorefactor": "failedExpansionScoreFactor"}
+                  "failedexpansionscorefactor": "failedExpansionScoreFactor", "pmd bias": "PMD Bias",
+                  "time step": "Time Step", "admissible cost2come (0/1)": "Admissible Cost2Come (0/1)",
+                  "max states failed": "Max States Failed", "temp change factor": "Temp Change Factor",
+                  "min temp": "Min Temp", "init temp": "Init Temp", "frontier threshold": "Frontier Threshold",
+                  "frontier node ratio": "Frontier Node Ratio", "k constant": "K Constant"}
 _GENERAL = ["_Max Planning Time", "_Simplify Solution", "_Incremental (0/1)"]
 _SAMPLER = "Sampler 0(r) 1(h) 2(sdk) 3(g) 4(gl)"
 _ROADMAP = {"PRM", "PRMstar"}  # planners that draw from the valid-state sampler
@@ -23,11 +27,14 @@ def _ompl_row(kname: str, target: str, note: str) -> dict:
     spec = planner_spec(target)
     honours = list(_GENERAL) + [_KAUTHAM_NAMES[k] for k, v in PLANNER.items() if v in spec.params]
     honours.append("Optimize none(0)/dist(1)/clear(2)/PMD(3) = 1")
+    if "synergy_tree" in spec.params:
+        honours.append("<SynergyTree synergyTree=...>")
     ignores = ["_Speed Factor", "Cspace Drawn"]
     if target in _ROADMAP:
         honours.append(_SAMPLER)
         ignores = _PRM_SKIPPED + ignores  # the wheel's PRM has no connection filter or bounce settings
-    return {"kautham": kname, "runs": f"OMPL {target}", "note": note, "honours": honours, "ignores": ignores}
+    runs = f"ours {target} ({spec.info.impl.partition(':')[0].rpartition('.')[2]})" if spec.info.impl else f"OMPL {target}"
+    return {"kautham": kname, "runs": runs, "note": note, "honours": honours, "ignores": ignores}
 
 
 def catalog() -> list[dict]:
