@@ -41,7 +41,8 @@ def test_query_needs_a_detour(se2):
     assert not checker.motions_valid(START, GOAL, RES)[0]  # the wall is in the way
 
 
-@pytest.mark.parametrize("name", planner_names())
+# the synergy-guided planners need a synergy tree and an Rn space of its size: tests/test_synergy.py
+@pytest.mark.parametrize("name", [n for n in planner_names() if "synergy_tree" not in planner_params(n)])
 def test_every_planner_solves_and_its_path_passes_the_dense_check(se2, name):
     _, checker = se2
     expert = make_expert(checker, ExpertConfig(planner=name, time_limit=0.25))
