@@ -204,3 +204,45 @@ def test_fos_rrtstar_solves_a_toy_the_cheap_way(tmp_path):
     straight = float(upstream_cost(read_synergy_tree(tree), start[None], goal[None], 0.01)[0])
     assert r.solved and straight == pytest.approx(2.0)
     assert expert.fos_cost < 0.6 * straight and r.path[:, 1].min() < 0.0
+
+
+def test_vf_direction_turns_towards_the_field_with_the_gain():
+    from mjxplan.experts.own.fos import vf_direction
+
+    f, r = np.array([1.0, 0.0]), np.array([0.0, 1.0])
+    weak, strong = vf_direction(r, f, 1e-3), vf_direction(r, f, 50.0)
+    for v in (weak, strong):
+        assert np.linalg.norm(v) == pytest.approx(1.0, abs=1e-6)
+    assert np.dot(weak, r) > 0.99  # no gain: the sample's own direction
+    assert np.dot(strong, f) > 0.9 and np.dot(strong, f) > np.dot(weak, f)
+    np.testing.assert_allclose(vf_direction(f, f, 5.0), f)  # parallel: unchanged
+
+
+@needs_demo
+def test_fos_vfrrt_solves_the_demo_scene_with_kautham_parameters():
+    from mjxplan.kautham.planners import kautham_parameters
+    from mjxplan.kautham.solve import solve_problem
+
+    cfg, skipped = kautham_parameters({"name": "omplFOSVFRRT", "synergy_tree": str(TREE), "parameters": {
+        "Range": 0.1, "Exploration": 0.5, "Initial Lambda": 100, "Use Original Extend (0/1)": 0,
+        "Update Frequency": 10, "Inefficiency Threshold": 0.5}})
+    assert not skipped and cfg.planner == "FOSVFRRT"
+    assert cfg.params == {"synergy_tree": str(TREE), "range": 0.1, "exploration": 0.5, "initial_lambda": 100.0,
+                          "original_extend": False, "update_frequency": 10, "inefficiency_threshold": 0.5}
+    params = {k: v for k, v in cfg.params.items() if k not in ("synergy_tree", "range")}
+    runs = [solve_problem(DEMO, planner="omplFOSVFRRT", iterations=5000, time_limit=60, seed=3, params=params).result
+            for _ in range(2)]
+    assert runs[0].solved
+    np.testing.assert_array_equal(runs[0].path, runs[1].path)
+
+
+def test_kautham_trrt_names_map_onto_fostrrt():
+    from mjxplan.kautham.planners import kautham_parameters
+
+    cfg, skipped = kautham_parameters({"name": "omplFOSTRRT", "parameters": {
+        "Init Temp": 0.01, "Temp Change Factor": 1.5, "Max States Failed": 5, "Frontier Node Ratio": 0.2,
+        "K Constant": 0.1, "Min Temp": 1e-6, "Frontier Threshold": 0.02}})
+    assert not skipped
+    assert cfg.params == {"init_temperature": 0.01, "temp_change_factor": 1.5, "max_states_failed": 5,
+                          "frontier_node_ratio": 0.2, "k_constant": 0.1, "min_temperature": 1e-6,
+                          "frontier_threshold": 0.02}

@@ -75,6 +75,8 @@ PLANNERS: dict[str, PlannerInfo] = {p.name: p for p in (
                 note="ours: Kautham's omplFOSRRT, RRT with synergy-shaped extensions"),
     PlannerInfo("FOSTRRT", impl="mjxplan.experts.own.fos_planners:FOSTRRT",
                 note="ours: Kautham's omplFOSTRRT, its TRRT on the synergy alignment cost"),
+    PlannerInfo("FOSVFRRT", impl="mjxplan.experts.own.fos_planners:FOSVFRRT",
+                note="ours: Kautham's omplFOSVFRRT, VF-RRT on the synergy tree's vector field"),
 )}
 
 # Kautham's <Name> values (src/problem/problem.cpp, Problem::createPlanner) for geometric
@@ -93,6 +95,7 @@ KAUTHAM_ALIASES: dict[str, str] = {
     "omplFOSRRTStar": "FOSRRTstar",
     "omplFOSRRT": "FOSRRT",
     "omplFOSTRRT": "FOSTRRT",
+    "omplFOSVFRRT": "FOSVFRRT",
 }
 # Kautham planners the wheel does not construct, run as the nearest planner it has, with a
 # logged warning naming the difference (the run is the substitute's, not the named algorithm):

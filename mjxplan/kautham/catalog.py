@@ -16,7 +16,10 @@ _KAUTHAM_NAMES = {"range": "Range", "goal bias": "Goal Bias", "delaycc (0/1)": "
                   "time step": "Time Step", "admissible cost2come (0/1)": "Admissible Cost2Come (0/1)",
                   "max states failed": "Max States Failed", "temp change factor": "Temp Change Factor",
                   "min temp": "Min Temp", "init temp": "Init Temp", "frontier threshold": "Frontier Threshold",
-                  "frontier node ratio": "Frontier Node Ratio", "k constant": "K Constant"}
+                  "frontier node ratio": "Frontier Node Ratio", "k constant": "K Constant",
+                  "exploration": "Exploration", "initial lambda": "Initial Lambda", "update frequency": "Update Frequency",
+                  "use original extend (0/1)": "Use Original Extend (0/1)",
+                  "inefficiency threshold": "Inefficiency Threshold"}
 _GENERAL = ["_Max Planning Time", "_Simplify Solution", "_Incremental (0/1)"]
 _SAMPLER = "Sampler 0(r) 1(h) 2(sdk) 3(g) 4(gl)"
 _ROADMAP = {"PRM", "PRMstar"}  # planners that draw from the valid-state sampler

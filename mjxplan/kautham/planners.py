@@ -14,6 +14,9 @@ sets `<Parameter name="...">value</Parameter>`s. Kautham's own names map as:
   Optimize none(0)/dist(1)/clear(2)/PMD(3) = 1 -> objective path_length
   <SynergyTree synergyTree=file> -> params synergy_tree (the FOS planners; path resolved beside the problem)
   PMD Bias, Time Step     -> params pmd_bias, time_step (FOSRRT)
+  Exploration, Initial Lambda, Update Frequency, Use Original Extend (0/1), Inefficiency Threshold
+                          -> params exploration, initial_lambda, update_frequency, original_extend,
+                             inefficiency_threshold (FOSVFRRT)
   Admissible Cost2Come (0/1) -> params use_admissible_heuristic
   Init Temp, Min Temp, Temp Change Factor, Max States Failed, Frontier Threshold, Frontier Node Ratio,
   K Constant              -> the TRRT parameters of the same names (init_temperature, ...)
@@ -51,6 +54,8 @@ PLANNER = {
     "max states failed": "max_states_failed", "temp change factor": "temp_change_factor",
     "min temp": "min_temperature", "init temp": "init_temperature", "frontier threshold": "frontier_threshold",
     "frontier node ratio": "frontier_node_ratio", "k constant": "k_constant",
+    "exploration": "exploration", "initial lambda": "initial_lambda", "update frequency": "update_frequency",
+    "use original extend (0/1)": "original_extend", "inefficiency threshold": "inefficiency_threshold",
 }
 DISPLAY_ONLY = {"speed factor", "cspace drawn"}
 OBJECTIVE = "optimize none(0)/dist(1)/clear(2)/pmd(3)"

@@ -14,6 +14,8 @@ Kautham (src/planner/omplg) guides three planners by a synergy tree (`kautham.sy
   cell at its midpoint (0 along the offset, growing away from it, capped at 100; 100 outside the
   tree's position box); `zos_distance` is its pre-solve cost (distance to the position synergy's box,
   measured here in the normalised coordinates the box is given in).
+* `vf_direction` - omplFOSVFRRT's extension direction: VF-RRT's (Ko, Kim and Park, 2014) blend of the
+  sample's direction with the tree's vector field.
 * `fos_steer` - omplFOSRRT's extension (FOSRRT::new_qRand): from q_near towards a sample, a velocity
   drawn between the sample's direction and the cell synergy's box, integrated over `time_step`.
 
@@ -153,4 +155,33 @@ def fos_steer(tree: SynergyTree, rng: np.random.Generator, q_rand, q_near, max_d
     return q_near + min(max_distance / norm_dq, 1.0) * dq
 
 
-__all__ = ["MAX_COST", "alignment", "alignment_cost", "fos_steer", "load_tree", "upstream_cost", "zos_distance"]
+# -- omplFOSVFRRT: VF-RRT's direction on the synergies' vector field -----------------
+
+def vf_direction(v_rand, v_field, lam: float) -> np.ndarray:
+    """VF-RRT's new direction (Ko et al. 2014, as OMPL's and Kautham's VFRRT): between the unit
+    sample direction v_rand and the unit field v_field, pulled towards the field the more the
+    larger `lam` (lambda x |field| / mean |field|).
+
+    omega, the chord between the result and v_field, comes from the truncated-exponential inverse
+    CDF at sigma = |v_rand - v_field|^2 / 4; alpha, beta solve |alpha f + beta r| = 1 with
+    |alpha f + beta r - f| = omega. Parallel directions (where those equations degenerate) give v_rand.
+    """
+    sigma = 0.25 * float(np.sum((v_rand - v_field) ** 2))
+    if lam <= 0:
+        return v_rand
+    phi = lam / (1.0 - math.exp(-2.0 * lam))
+    z = -math.log(max(1.0 - sigma * lam / phi, np.finfo(float).tiny)) / lam
+    w2 = 2.0 * z
+    c = float(np.dot(v_field, v_rand))
+    cc_1 = c * c - 1.0
+    if abs(cc_1) < 1e-12:
+        return v_rand
+    root = math.sqrt(max(0.0, cc_1 * w2 * (w2 - 4.0)))
+    beta = -root / (2.0 * cc_1)
+    sign = -1.0 if beta < 0 else 1.0
+    beta *= sign
+    alpha = (sign * c * root + cc_1 * (2.0 - w2)) / (2.0 * cc_1)
+    return alpha * v_field + beta * v_rand
+
+
+__all__ = ["MAX_COST", "alignment", "alignment_cost", "fos_steer", "load_tree", "upstream_cost", "vf_direction", "zos_distance"]

@@ -1,4 +1,4 @@
-"""Kautham's synergy-guided planners, our implementation: FOSRRTstar, FOSRRT, FOSTRRT.
+"""Kautham's synergy-guided planners, our implementation: FOSRRTstar, FOSRRT, FOSTRRT, FOSVFRRT.
 
 Written after Kautham's sources (src/planner/omplg: omplFOSRRTStarplanner, FOSRRT, omplFOSTRRTplanner,
 TRRT, the FOS objectives); not their code. Each takes the synergy tree from the `synergy_tree`
@@ -21,6 +21,13 @@ resolved against the problem's folder) and plans in an Rn space of the tree's di
   Kautham's: range 0 (0.02 x the space's extent), k_constant 0 (the objective's average state
   cost, 0.05), init_temperature 1e-5, temp_change_factor 2, max_states_failed 10,
   frontier_threshold 0 (0.01 x the extent), frontier_node_ratio 0.1.
+* FOSVFRRT (omplFOSVFRRT): VF-RRT (Ko, Kim and Park 2014; OMPL's VFRRT) on the tree's vector field:
+  each extension turns the sample's direction towards the field (`fos.vf_direction`) with a gain
+  lambda (initial_lambda, 1) that every update_freq (20) steps is scaled by 1 - inefficiency +
+  exploration (0.25); a new node closer than inefficiency_threshold (1) x range to the tree counts
+  as inefficient. Kautham's extension always steps `range` along the new direction
+  (use_original_extend, on); off, a goal sample within range is reached exactly (Kautham's demos
+  turn it off: an exact goal is otherwise never hit). range 0 means the validity resolution.
 
 Reported costs (PlanResult.cost) are path lengths, as for every geometric expert; `fos_cost` holds
 the last solution's cost under the planner's own objective.
@@ -32,7 +39,7 @@ import math
 import numpy as np
 
 from .base import OwnPlanner, Tree
-from .fos import alignment_cost, fos_steer, load_tree, upstream_cost, zos_distance
+from .fos import alignment_cost, fos_steer, load_tree, upstream_cost, vf_direction, zos_distance
 
 _AVERAGE_STATE_COST = 0.05  # FOSOptimizationObjective::stateCost, a constant: TRRT's automatic k_constant
 _COST_RANGE_FRACTION = 0.1  # OMPL's magic COST_MAX_MOTION_LENGTH_AS_SPACE_EXTENT_FRACTION (TRRT's range)
@@ -281,4 +288,76 @@ class FOSTRRT(_Guided):
         return None
 
 
-__all__ = ["FOSRRT", "FOSRRTstar", "FOSTRRT"]
+class FOSVFRRT(_Guided):
+    name = "FOSVFRRT"
+    MEAN_NORM_SAMPLES = 1000  # Monte Carlo estimate of the field's mean norm, as VF-RRT's
+
+    def defaults(self) -> None:
+        self.range, self.goal_bias = 0.0, 0.05
+        self.exploration, self.initial_lambda, self.update_freq = 0.25, 1.0, 20
+        self.original_extend, self.inefficiency_threshold = True, 1.0
+
+    def setExploration(self, value: float) -> None:  # noqa: N802
+        self.exploration = self.positive("exploration", value, zero_ok=True, most=1.0)
+
+    def setInitialLambda(self, value: float) -> None:  # noqa: N802
+        self.initial_lambda = self.positive("initial_lambda", value, zero_ok=True)
+
+    def setUpdateFrequency(self, value: int) -> None:  # noqa: N802
+        self.update_freq = int(value)
+
+    def setOriginalExtend(self, value: bool) -> None:  # noqa: N802
+        self.original_extend = bool(value)
+
+    def setInefficiencyThreshold(self, value: float) -> None:  # noqa: N802
+        self.inefficiency_threshold = self.positive("inefficiency_threshold", value, zero_ok=True, most=1.0)
+
+    def plan(self, start, goal):
+        # range 0: the validity-checking resolution, as OMPL's and Kautham's VFRRT (a small step)
+        step = self.range if self.range > 0 else self.config.resolution * self.max_extent
+        field = self.tree.field
+        mean_norm = float(np.mean(np.linalg.norm(field(self.space.sample(self.rng, self.MEAN_NORM_SAMPLES)),
+                                                 axis=-1)))
+        lam, n_step, eff, ineff, inefficiency = self.initial_lambda, 0, 0, 0, 0.0
+        tree = Tree(self.space, self.dim)
+        tree.add(start)
+        rng = self.rng
+        while not self.stop():
+            biased = rng.random() < self.goal_bias
+            target = np.array(goal, dtype=float) if biased else self.sample()
+            near = tree.nearest(target)
+            qn = tree.q[near]
+            d = float(self.distance(qn, target))
+            v = (target - qn) / d if d > 0 else np.zeros(self.dim)
+            f = field(qn)
+            scale = float(np.linalg.norm(f))
+            if scale >= np.finfo(np.float32).eps and mean_norm > 0:
+                if n_step == self.update_freq:  # the gain follows how efficiently the tree explores
+                    lam *= 1.0 - inefficiency + self.exploration
+                    eff = ineff = 0
+                    inefficiency, n_step = 0.0, 0
+                else:
+                    n_step += 1
+                v = vf_direction(v, f / scale, lam * scale / mean_norm)
+            if not self.original_extend and biased and d < step:
+                q = target
+            else:
+                q = qn + step * v
+            if not self.motion_valid(qn, q):
+                ineff += 1
+                continue
+            if float(np.min(tree.distances(q))) < step * self.inefficiency_threshold:
+                ineff += 1
+            else:
+                eff += 1
+            inefficiency = ineff / (eff + ineff)
+            i = tree.add(q, near)
+            if self.reached(float(self.distance(q, goal))):
+                path = self._path(tree, i)
+                self.fos_cost = float(sum(upstream_cost(self.tree, np.array(path[:-1]), np.array(path[1:]),
+                                                        self.config.resolution * self.max_extent)))
+                return path
+        return None
+
+
+__all__ = ["FOSRRT", "FOSRRTstar", "FOSTRRT", "FOSVFRRT"]
