@@ -246,3 +246,16 @@ def test_kautham_trrt_names_map_onto_fostrrt():
     assert cfg.params == {"init_temperature": 0.01, "temp_change_factor": 1.5, "max_states_failed": 5,
                           "frontier_node_ratio": 0.2, "k_constant": 0.1, "min_temperature": 1e-6,
                           "frontier_threshold": 0.02}
+
+
+@needs_demo
+def test_tree_path_may_not_escape_the_problem_and_model_folders(tmp_path):
+    from mjxplan.kautham.problem_file import load
+
+    (tmp_path / "p" / "controls").mkdir(parents=True)
+    shutil.copy(SYN / "controls" / "bigcube_R2.cntr", tmp_path / "p" / "controls")
+    shutil.copy(TREE, tmp_path / "outside.xml")
+    prob = tmp_path / "p" / "p.xml"
+    prob.write_text(DEMO.read_text().replace("controls/artificialSynergyTree.xml", "../outside.xml"))
+    with pytest.raises(UserError, match="escapes"):
+        load(prob, models_dir=DEMOS / "models")
