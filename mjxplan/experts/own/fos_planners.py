@@ -68,6 +68,13 @@ class _Guided(OwnPlanner):
     def _path(self, tree: Tree, i: int) -> list:
         return [tree.q[j].copy() for j in tree.path_to(i)]
 
+    def _upstream_path(self, tree: Tree, i: int) -> list:
+        """The path root .. i, its upstream cost kept in `fos_cost`."""
+        path = self._path(tree, i)
+        q = np.array(path)
+        self.fos_cost = float(upstream_cost(self.tree, q[:-1], q[1:], self.config.resolution * self.max_extent).sum())
+        return path
+
 
 class FOSRRTstar(_Guided):
     name = "FOSRRTstar"
@@ -201,10 +208,7 @@ class FOSRRT(_Guided):
                 continue
             i = tree.add(q, near)
             if self.reached(float(self.distance(q, goal))):
-                path = self._path(tree, i)
-                self.fos_cost = float(sum(upstream_cost(self.tree, np.array(path[:-1]), np.array(path[1:]),
-                                                        self.config.resolution * self.max_extent)))
-                return path
+                return self._upstream_path(tree, i)
         return None
 
 
@@ -353,10 +357,7 @@ class FOSVFRRT(_Guided):
             inefficiency = ineff / (eff + ineff)
             i = tree.add(q, near)
             if self.reached(float(self.distance(q, goal))):
-                path = self._path(tree, i)
-                self.fos_cost = float(sum(upstream_cost(self.tree, np.array(path[:-1]), np.array(path[1:]),
-                                                        self.config.resolution * self.max_extent)))
-                return path
+                return self._upstream_path(tree, i)
         return None
 
 
