@@ -244,7 +244,7 @@ def test_kautham_trrt_names_map_onto_fostrrt():
         "K Constant": 0.1, "Min Temp": 1e-6, "Frontier Threshold": 0.02}})
     assert not skipped
     assert cfg.params == {"init_temperature": 0.01, "temp_change_factor": 1.5, "max_states_failed": 5,
-                          "frontier_node_ratio": 0.2, "k_constant": 0.1, "min_temperature": 1e-6,
+                          "frontierNodeRatio": 0.2, "k_constant": 0.1, "min_temperature": 1e-6,
                           "frontier_threshold": 0.02}
 
 

@@ -12,11 +12,12 @@ from ..experts.ompl_planners import KAUTHAM_ALIASES, SUBSTITUTES, planner_spec
 
 _KAUTHAM_NAMES = {"range": "Range", "goal bias": "Goal Bias", "delaycc (0/1)": "DelayCC (0/1)",
                   "maxnearestneighbors": "MaxNearestNeighbors", "minvalidpathfraction": "minValidPathFraction",
-                  "failedexpansionscorefactor": "failedExpansionScoreFactor", "pmd bias": "PMD Bias",
-                  "time step": "Time Step", "admissible cost2come (0/1)": "Admissible Cost2Come (0/1)",
-                  "max states failed": "Max States Failed", "temp change factor": "Temp Change Factor",
-                  "min temp": "Min Temp", "init temp": "Init Temp", "frontier threshold": "Frontier Threshold",
-                  "frontier node ratio": "Frontier Node Ratio", "k constant": "K Constant",
+                  "failedexpansionscorefactor": "failedExpansionScoreFactor", "thread count": "Thread Count",
+                  "max states failed": "Max States Failed", "t change factor": "T Change Factor",
+                  "frontier threshold": "Frontier Threshold", "frontier nodes ratio": "Frontier Nodes Ratio",
+                  "min temp": "Min Temp", "init temp": "Init Temp", "k constant": "K Constant",
+                  "pmd bias": "PMD Bias", "time step": "Time Step", "admissible cost2come (0/1)": "Admissible Cost2Come (0/1)",
+                  "temp change factor": "Temp Change Factor", "frontier node ratio": "Frontier Node Ratio",
                   "exploration": "Exploration", "initial lambda": "Initial Lambda", "update frequency": "Update Frequency",
                   "use original extend (0/1)": "Use Original Extend (0/1)",
                   "inefficiency threshold": "Inefficiency Threshold"}
@@ -36,12 +37,18 @@ def _ompl_row(kname: str, target: str, note: str) -> dict:
     if target in _ROADMAP:
         honours.append(_SAMPLER)
         ignores = _PRM_SKIPPED + ignores  # the wheel's PRM has no connection filter or bounce settings
-    runs = f"ours {target} ({spec.info.impl.partition(':')[0].rpartition('.')[2]})" if spec.info.impl else f"OMPL {target}"
+    runs = f"mjxplan {target}" if spec.info.impl else f"OMPL {target}"
+    if spec.info.impl:  # ours grow a fresh tree for every query
+        honours.remove("_Incremental (0/1)")
+        ignores = ["_Incremental (0/1)"] + ignores
+    if target == "TRRT":
+        ignores = ["Path Length Weight"] + ignores  # an objective setting: the cost map is constant here
     return {"kautham": kname, "runs": runs, "note": note, "honours": honours, "ignores": ignores}
 
 
 def catalog() -> list[dict]:
-    rows = [_ompl_row(k, t, "") for k, t in KAUTHAM_ALIASES.items()]
+    rows = [_ompl_row(k, t, "ours: our implementation of OMPL's algorithm (experts/own)"
+                      if planner_spec(t).info.impl else "") for k, t in KAUTHAM_ALIASES.items()]
     rows += [_ompl_row(k, t, f"substitute: {how}") for k, (t, how) in SUBSTITUTES.items()]
     from ..experts.grid import GRID_PLANNERS
 

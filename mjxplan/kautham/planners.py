@@ -29,7 +29,11 @@ drops it). Parameters of Kautham's own planner variants (Path Bias, Node
 Rejection, K-Neigh Factor, Cell Size, MinGrowTime, ...) and parameters the
 chosen planner lacks are skipped with a warning, as Kautham itself does.
 Kautham's defaults apply when the file omits them: 10 s, simplification on
-(shorten and smooth), and Range 0.05 for its RRT, RRTConnect, RRT* and KPIECE.
+(shorten and smooth), and Range 0.05 for its RRT, RRTConnect, RRT*, KPIECE, LazyRRT,
+EST, SBL and pRRT. pRRT's Thread Count and TRRT's Max States Failed, T Change
+Factor, Frontier Threshold, Frontier Nodes Ratio, Min Temp, Init Temp and K
+Constant map to OMPL's names (TRRT's Path Length Weight, an objective
+setting, is skipped).
 """
 from __future__ import annotations
 
@@ -49,19 +53,22 @@ PLANNER = {
     "range": "range", "goal bias": "goal_bias", "delaycc (0/1)": "delay_collision_checking",
     "maxnearestneighbors": "max_nearest_neighbors", "minvalidpathfraction": "min_valid_path_fraction",
     "failedexpansionscorefactor": "failed_expansion_score_factor",
-    # Kautham's FOS planners (experts/own/fos_planners.py) and its TRRT
+    # Kautham's FOS planners (experts/own/fos_planners.py); omplFOSTRRT spells two TRRT names its own way
     "pmd bias": "pmd_bias", "time step": "time_step", "admissible cost2come (0/1)": "use_admissible_heuristic",
-    "max states failed": "max_states_failed", "temp change factor": "temp_change_factor",
-    "min temp": "min_temperature", "init temp": "init_temperature", "frontier threshold": "frontier_threshold",
-    "frontier node ratio": "frontier_node_ratio", "k constant": "k_constant",
+    "temp change factor": "temp_change_factor", "frontier node ratio": "frontierNodeRatio",
     "exploration": "exploration", "initial lambda": "initial_lambda", "update frequency": "update_frequency",
     "use original extend (0/1)": "original_extend", "inefficiency threshold": "inefficiency_threshold",
 }
+# our own planners' Kautham parameters (experts/own: omplpRRT, omplTRRT)
+PLANNER.update({"thread count": "thread_count", "max states failed": "max_states_failed",
+                "t change factor": "temp_change_factor", "frontier threshold": "frontier_threshold",
+                "frontier nodes ratio": "frontierNodeRatio", "min temp": "min_temperature",
+                "init temp": "init_temperature", "k constant": "k_constant"})
 DISPLAY_ONLY = {"speed factor", "cspace drawn"}
 OBJECTIVE = "optimize none(0)/dist(1)/clear(2)/pmd(3)"
 KAUTHAM_DEFAULT_TIME = 10.0
 KAUTHAM_DEFAULT_RANGE = 0.05
-_RANGE_DEFAULT_PLANNERS = {"RRT", "RRTConnect", "RRTstar", "KPIECE1"}
+_RANGE_DEFAULT_PLANNERS = {"RRT", "RRTConnect", "RRTstar", "KPIECE1", "LazyRRT", "EST", "SBL", "pRRT"}
 
 
 def _key(name: str) -> str:

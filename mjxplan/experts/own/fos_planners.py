@@ -13,14 +13,12 @@ resolved against the problem's folder) and plans in an Rn space of the tree's di
 * FOSRRT (omplFOSRRT): RRT whose extensions are shaped by the synergy of q_near's cell
   (`fos.fos_steer`) with probability `pmd_bias` (1), plain RRT steps otherwise; `time_step` (1)
   scales the synergy velocities. As Kautham's, the shaped step is not limited to `range`.
-* FOSTRRT (omplFOSTRRT): Kautham's own TRRT (not OMPL's current one) on the alignment objective
-  (`fos.alignment_cost`): a new motion passes a Metropolis test on its cost slope, exp(-slope /
-  (k_constant * T)), the temperature T falling by temp_change_factor on success and rising by it
-  after max_states_failed failures; a minimum-expansion control limits refinement nodes. Until the
-  tree enters the position synergy's box the cost is the distance to that box. Defaults are
-  Kautham's: range 0 (0.02 x the space's extent), k_constant 0 (the objective's average state
-  cost, 0.05), init_temperature 1e-5, temp_change_factor 2, max_states_failed 10,
-  frontier_threshold 0 (0.01 x the extent), frontier_node_ratio 0.1.
+* FOSTRRT (omplFOSTRRT): Kautham's own TRRT (src/planner/omplg/TRRT.cpp, not OMPL's current one)
+  on the alignment objective (`fos.alignment_cost`): our TRRT (experts/own/trrt.py: parameters,
+  defaults, minimum expansion control, Metropolis test with its temperature) with the test taken on
+  the motion's cost slope, cost / length, as Kautham's TRRT does, instead of a state-cost rise.
+  Until the tree enters the position synergy's box the cost is the distance to that box. k_constant
+  0 means the objective's average state cost (a constant 0.05).
 * FOSVFRRT (omplFOSVFRRT): VF-RRT (Ko, Kim and Park 2014; OMPL's VFRRT) on the tree's vector field:
   each extension turns the sample's direction towards the field (`fos.vf_direction`) with a gain
   lambda (initial_lambda, 1) that every update_freq (20) steps is scaled by 1 - inefficiency +
@@ -38,11 +36,11 @@ import math
 
 import numpy as np
 
-from .base import OwnPlanner, Tree
+from .base import RANGE_FRACTION, OwnPlanner, Tree
+from .trrt import COST_RANGE_FRACTION, TRRT
 from .fos import alignment_cost, fos_steer, load_tree, upstream_cost, vf_direction, zos_distance
 
 _AVERAGE_STATE_COST = 0.05  # FOSOptimizationObjective::stateCost, a constant: TRRT's automatic k_constant
-_COST_RANGE_FRACTION = 0.1  # OMPL's magic COST_MAX_MOTION_LENGTH_AS_SPACE_EXTENT_FRACTION (TRRT's range)
 
 
 class _Guided(OwnPlanner):
@@ -212,79 +210,34 @@ class FOSRRT(_Guided):
         return None
 
 
-class FOSTRRT(_Guided):
+class FOSTRRT(_Guided, TRRT):
+    """Kautham's TRRT on the synergy alignment cost: our TRRT's parameters, tests and defaults."""
+
     name = "FOSTRRT"
 
-    def defaults(self) -> None:
-        self.range, self.goal_bias = 0.0, 0.05
-        self.frontier_threshold, self.k_constant, self.max_states_failed = 0.0, 0.0, 10
-        self.temp_change_factor, self.min_temperature, self.init_temperature = 2.0, 1e-9, 1e-5
-        self.frontier_node_ratio = 0.1
-
-    def setMaxStatesFailed(self, value: int) -> None:  # noqa: N802
-        self.max_states_failed = int(value)
-
-    def setTempChangeFactor(self, value: float) -> None:  # noqa: N802
-        self.temp_change_factor = self.positive("temp_change_factor", value)
-
-    def setMinTemperature(self, value: float) -> None:  # noqa: N802
-        self.min_temperature = self.positive("min_temperature", value, zero_ok=True)
-
-    def setInitTemperature(self, value: float) -> None:  # noqa: N802
-        self.init_temperature = self.positive("init_temperature", value)
-
-    def setFrontierThreshold(self, value: float) -> None:  # noqa: N802
-        self.frontier_threshold = self.positive("frontier_threshold", value, zero_ok=True)
-
-    def setFrontierNodeRatio(self, value: float) -> None:  # noqa: N802
-        self.frontier_node_ratio = self.positive("frontier_node_ratio", value, zero_ok=True)
-
-    def setKConstant(self, value: float) -> None:  # noqa: N802
-        self.k_constant = self.positive("k_constant", value, zero_ok=True)
-
     def plan(self, start, goal):
-        ext = self.max_extent
-        step = self.range if self.range > 0 else 0.2 * ext * _COST_RANGE_FRACTION
-        frontier = self.frontier_threshold if self.frontier_threshold > 0 else 0.01 * ext
-        kc = self.k_constant if self.k_constant > 0 else _AVERAGE_STATE_COST
-        temp, failed, n_front, n_nonfront = self.init_temperature, 0, 1, 1
+        step = self.range if self.range > 0 else RANGE_FRACTION * COST_RANGE_FRACTION * self.max_extent
+        self._frontier = self.frontier_threshold if self.frontier_threshold > 0 else 0.01 * self.max_extent
+        self._k = self.k_constant if self.k_constant > 0 else _AVERAGE_STATE_COST
+        self.temp, self._failed = self.init_temperature, 0
+        self._frontier_count = self._nonfrontier_count = 1
         in_box = zos_distance(self.tree, start) < np.finfo(float).eps
         tree = Tree(self.space, self.dim)
         tree.add(start)
-        rng = self.rng
         while not self.stop():
             target = self.sample_or_goal(goal, self.goal_bias)
             near = tree.nearest(target)
             d_rand = float(self.distance(tree.q[near], target))
             q = self.steer(tree.q[near], target, step)
             d = min(d_rand, step)
-            if not self.motion_valid(tree.q[near], q):
+            if not self.motion_valid(tree.q[near], q) or not self.min_expansion_control(d_rand):
                 continue
-            # minimum expansion control: few nodes that only refine explored regions
-            if d_rand > frontier:
-                n_front += 1
-            elif n_nonfront / n_front > self.frontier_node_ratio:
-                failed += 1
-                continue
-            else:
-                n_nonfront += 1
             c = alignment_cost(self.tree, tree.q[near], q) if in_box else zos_distance(self.tree, q) * d
-            slope = c / d if d > 0 else 0.0
-            p = math.exp(-slope / (kc * temp)) if slope > 0 else 1.0
-            if rng.random() <= p:  # Metropolis transition test on the cost slope
-                if temp > self.min_temperature:
-                    temp = max(temp / self.temp_change_factor, self.min_temperature)
-                failed = 0
-            else:
-                if failed >= self.max_states_failed:
-                    temp *= self.temp_change_factor
-                    failed = 0
-                else:
-                    failed += 1
+            if not self.transition_test(c, 0.0, d):  # Kautham's test: on the motion's cost slope c / d
                 continue
             i = tree.add(q, near)
-            if not in_box and c < np.finfo(float).eps * d:
-                in_box, temp = True, self.init_temperature
+            if not in_box and c < np.finfo(float).eps * d:  # entered the position synergy's box
+                in_box, self.temp = True, self.init_temperature
             if self.reached(float(self.distance(q, goal))):
                 path = self._path(tree, i)
                 self.fos_cost = float(sum(alignment_cost(self.tree, a, b) for a, b in zip(path[:-1], path[1:])))
