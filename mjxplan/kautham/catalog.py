@@ -47,7 +47,7 @@ def _ompl_row(kname: str, target: str, note: str) -> dict:
 
 
 def catalog() -> list[dict]:
-    rows = [_ompl_row(k, t, "ours: our implementation of OMPL's algorithm (experts/own)"
+    rows = [_ompl_row(k, t, (planner_spec(t).info.note or "ours: our implementation of OMPL's algorithm (experts/own)")
                       if planner_spec(t).info.impl else "") for k, t in KAUTHAM_ALIASES.items()]
     rows += [_ompl_row(k, t, f"substitute: {how}") for k, (t, how) in SUBSTITUTES.items()]
     from ..experts.grid import GRID_PLANNERS
