@@ -259,3 +259,16 @@ def test_tree_path_may_not_escape_the_problem_and_model_folders(tmp_path):
     prob.write_text(DEMO.read_text().replace("controls/artificialSynergyTree.xml", "../outside.xml"))
     with pytest.raises(UserError, match="escapes"):
         load(prob, models_dir=DEMOS / "models")
+
+
+@needs_demo
+def test_a_broken_tree_fails_the_problem_load(tmp_path):
+    from mjxplan.kautham.problem_file import load
+
+    (tmp_path / "controls").mkdir()
+    shutil.copy(SYN / "controls" / "bigcube_R2.cntr", tmp_path / "controls")
+    (tmp_path / "controls" / "artificialSynergyTree.xml").write_text('<Position><Limits min="0" max="1"/></Position>')
+    prob = tmp_path / "p.xml"
+    prob.write_text(DEMO.read_text())
+    with pytest.raises(UserError, match=r"artificialSynergyTree\.xml: synergy tree file has no <Velocity>"):
+        load(prob, models_dir=DEMOS / "models")

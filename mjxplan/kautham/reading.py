@@ -14,6 +14,7 @@ from ..scene import Obstacle, Robot
 from ..spaces import Space
 
 from .controls import HOME_KEYS, Mapping, SE3_DOFS, home_quat
+from .synergy import read_synergy_tree
 
 log = logging.getLogger("mjxplan")
 
@@ -297,6 +298,7 @@ def _read_planner(root, source: str, problem: Path | None = None, roots=()) -> d
         models.check_inside(cand, roots, source, where)
         if not cand.is_file():
             raise UserError(f"{source}: {where}: synergy tree file not found (looked for {cand})")
+        read_synergy_tree(cand)  # a bad tree fails the load, as in Kautham
         out["synergy_tree"] = str(cand.resolve())
     for p in params.findall("Parameter"):
         pname = p.get("name")
