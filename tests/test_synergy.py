@@ -272,3 +272,16 @@ def test_a_broken_tree_fails_the_problem_load(tmp_path):
     prob.write_text(DEMO.read_text())
     with pytest.raises(UserError, match=r"artificialSynergyTree\.xml: synergy tree file has no <Velocity>"):
         load(prob, models_dir=DEMOS / "models")
+
+
+@needs_demo
+def test_saved_problem_carries_its_synergy_tree(tmp_path):
+    from mjxplan.kautham.problem_file import load, save
+
+    scene = load(DEMO)
+    out = save(scene, tmp_path / "copy.xml")
+    again = load(out)
+    tree = again.meta["planner"]["synergy_tree"]
+    assert Path(tree).parent == (tmp_path / "controls").resolve()
+    assert read_synergy_tree(tree).cell([[-0.7, 0.7]]).tolist() == [0]
+    assert again.meta["planner"]["name"] == "omplFOSRRTStar"

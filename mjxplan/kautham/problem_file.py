@@ -292,6 +292,13 @@ def problem_files(scene: Scene, path) -> dict[Path, str]:
         ctrl_attrs += f' obstacle="controls/{stem}_obstacles.cntr"'
     out.append(f"  <Controls {ctrl_attrs} />")
     out += ["  <Planner>", "    <Parameters>", f"      <Name>{_xml_text(pname)}</Name>"]
+    if planner.get("synergy_tree"):  # the FOS planners' tree travels with the problem, beside its controls
+        rel = f"controls/{stem}_synergy_tree.xml"
+        try:
+            files[rel] = Path(planner["synergy_tree"]).read_text()
+        except (OSError, UnicodeDecodeError) as e:
+            raise UserError(f"synergy tree {planner['synergy_tree']}: cannot be read: {e}") from None
+        out.append(f'      <SynergyTree synergyTree="{rel}"/>')
     for k, v in (planner.get("parameters") or {}).items():
         out.append(f'      <Parameter name="{_xml_attr(k)}">{_xml_text(str(v))}</Parameter>')
     out.append("    </Parameters>")
