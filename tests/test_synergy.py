@@ -285,3 +285,14 @@ def test_saved_problem_carries_its_synergy_tree(tmp_path):
     assert Path(tree).parent == (tmp_path / "controls").resolve()
     assert read_synergy_tree(tree).cell([[-0.7, 0.7]]).tolist() == [0]
     assert again.meta["planner"]["name"] == "omplFOSRRTStar"
+
+
+def test_tree_must_match_the_planning_space(tmp_path):
+    from mjxplan.experts.own.fos import load_tree
+    from mjxplan.spaces import Space
+
+    tree = _write(tmp_path, GOOD.replace("AXIS", "1").replace("EIG0", "0.2"))
+    assert load_tree(str(tree), Space("Rn", (0, 0), (1, 1)), "FOSRRT").dim == 2
+    for space in (Space("Rn", (0, 0, 0), (1, 1, 1)), Space("SE2", (0, 0), (1, 1))):
+        with pytest.raises(UserError, match="has 2 DOFs"):
+            load_tree(str(tree), space, "FOSRRT")
