@@ -28,7 +28,9 @@ resolved against the problem's folder) and plans in an Rn space of the tree's di
   turn it off: an exact goal is otherwise never hit). range 0 means the validity resolution.
 
 Reported costs (PlanResult.cost) are path lengths, as for every geometric expert; `fos_cost` holds
-the last solution's cost under the planner's own objective.
+the last solution's cost under the planner's own objective (before simplification). Simplification,
+when on, shortens by length like every expert's, where Kautham's OMPL simplifier weighs shortcuts by
+the objective: Kautham's synergy demos turn it off (`_Simplify Solution` 0).
 """
 from __future__ import annotations
 
