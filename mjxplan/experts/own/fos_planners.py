@@ -120,7 +120,8 @@ class FOSRRTstar(_Guided):
         children: list[list[int]] = [[]]
         goals: list[int] = []
         while not self.stop():
-            target = self.sample_or_goal(goal, self.goal_bias)
+            # as OMPL's RRT*: the goal state is sampled until it is in the tree (then rewiring improves it)
+            target = self.sample_or_goal(goal, 0.0 if goals else self.goal_bias)
             near = tree.nearest(target)
             q = self.steer(tree.q[near], target, step)
             if not self.motion_valid(tree.q[near], q):
