@@ -296,3 +296,13 @@ def test_tree_must_match_the_planning_space(tmp_path):
     for space in (Space("Rn", (0, 0, 0), (1, 1, 1)), Space("SE2", (0, 0), (1, 1))):
         with pytest.raises(UserError, match="has 2 DOFs"):
             load_tree(str(tree), space, "FOSRRT")
+
+
+def test_vf_direction_survives_a_vanishing_or_huge_gain():
+    from mjxplan.experts.own.fos import vf_direction
+
+    f, r = np.array([1.0, 0.0]), np.array([-0.6, 0.8])
+    for lam in (1e-300, 1e-9, 1e-3, 1.0, 1e3, 1e300):
+        v = vf_direction(r, f, lam)
+        assert np.all(np.isfinite(v)) and np.linalg.norm(v) == pytest.approx(1.0, abs=1e-6)
+    np.testing.assert_allclose(vf_direction(r, f, 1e-300), r, atol=1e-6)

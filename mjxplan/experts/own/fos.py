@@ -169,8 +169,11 @@ def vf_direction(v_rand, v_field, lam: float) -> np.ndarray:
     sigma = 0.25 * float(np.sum((v_rand - v_field) ** 2))
     if lam <= 0:
         return v_rand
-    phi = lam / (1.0 - math.exp(-2.0 * lam))
-    z = -math.log(max(1.0 - sigma * lam / phi, np.finfo(float).tiny)) / lam
+    if lam < 1e-8:  # the gain decays geometrically while exploring inefficiently: the lam -> 0 limit
+        z = 2.0 * sigma
+    else:
+        # sigma * lam / phi = sigma * (1 - exp(-2 lam)), computed without cancellation
+        z = -math.log1p(-min(sigma * -math.expm1(-2.0 * lam), 1.0 - 1e-16)) / lam
     w2 = 2.0 * z
     c = float(np.dot(v_field, v_rand))
     cc_1 = c * c - 1.0
