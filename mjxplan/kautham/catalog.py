@@ -30,9 +30,10 @@ _PRM_SKIPPED = ["DistanceThreshold", "BounceDistanceThreshold", "BounceSteps", "
 def _ompl_row(kname: str, target: str, note: str) -> dict:
     spec = planner_spec(target)
     honours = list(_GENERAL) + [_KAUTHAM_NAMES[k] for k, v in PLANNER.items() if v in spec.params]
-    honours.append("Optimize none(0)/dist(1)/clear(2)/PMD(3) = 1")
-    if "synergy_tree" in spec.params:
+    if "synergy_tree" in spec.params:  # the FOS planners' objective is the tree's, not a choice
         honours.append("<SynergyTree synergyTree=...>")
+    else:
+        honours.append("Optimize none(0)/dist(1)/clear(2)/PMD(3) = 1")
     ignores = ["_Speed Factor", "Cspace Drawn"]
     if target in _ROADMAP:
         honours.append(_SAMPLER)

@@ -292,8 +292,7 @@ def _read_planner(root, source: str, problem: Path | None = None, roots=()) -> d
     tree_el = params.find("SynergyTree")  # Kautham's FOS planners: <SynergyTree synergyTree="controls/x.xml"/>
     if tree_el is not None and (tree_el.get("synergyTree") or "").strip() and problem is not None:
         ref = tree_el.get("synergyTree").strip()
-        p = Path(ref)
-        cand = p if p.is_absolute() else problem.parent / p  # beside the problem, as its <Controls>
+        cand = Path(ref) if Path(ref).is_absolute() else problem.parent / ref  # beside the problem, as <Controls>
         where = f"line {tree_el.sourceline}: <SynergyTree synergyTree={ref!r}>"
         models.check_inside(cand, roots, source, where)
         if not cand.is_file():
