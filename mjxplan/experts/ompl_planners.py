@@ -76,6 +76,15 @@ PLANNERS: dict[str, PlannerInfo] = {p.name: p for p in (
                 note="ours: OMPL's SBL (experts/own/sbl.py); projection: the first position axes"),
     PlannerInfo("pRRT", impl="mjxplan.experts.own.prrt:pRRT",
                 note="ours: OMPL's pRRT (experts/own/prrt.py); thread_count samples per batch, one batched check"),
+    # ours: Kautham's synergy-guided planners (experts/own/fos_planners.py); they need a synergy tree
+    PlannerInfo("FOSRRTstar", optimizing=True, impl="mjxplan.experts.own.fos_planners:FOSRRTstar",
+                note="ours: Kautham's omplFOSRRTStar, RRT* on the synergy tree's upstream cost"),
+    PlannerInfo("FOSRRT", impl="mjxplan.experts.own.fos_planners:FOSRRT",
+                note="ours: Kautham's omplFOSRRT, RRT with synergy-shaped extensions"),
+    PlannerInfo("FOSTRRT", impl="mjxplan.experts.own.fos_planners:FOSTRRT",
+                note="ours: Kautham's omplFOSTRRT, its TRRT on the synergy alignment cost"),
+    PlannerInfo("FOSVFRRT", impl="mjxplan.experts.own.fos_planners:FOSVFRRT",
+                note="ours: Kautham's omplFOSVFRRT, VF-RRT on the synergy tree's vector field"),
 )}
 
 # Kautham's <Name> values (src/problem/problem.cpp, Problem::createPlanner) for geometric
@@ -95,17 +104,18 @@ KAUTHAM_ALIASES: dict[str, str] = {
     "omplEST": "EST",
     "omplSBL": "SBL",
     "omplpRRT": "pRRT",
+    "omplFOSRRTStar": "FOSRRTstar",
+    "omplFOSRRT": "FOSRRT",
+    "omplFOSTRRT": "FOSTRRT",
+    "omplFOSVFRRT": "FOSVFRRT",
 }
 # Kautham planners the wheel does not construct, run as the nearest planner it has, with a
 # logged warning naming the difference (the run is the substitute's, not the named algorithm).
-# (omplLazyRRT, omplTRRT, omplEST, omplSBL, omplpRRT: our own implementations, experts/own.)
+# (omplLazyRRT, omplTRRT, omplEST, omplSBL, omplpRRT and the synergy-guided omplFOSRRTStar, omplFOSRRT,
+# omplFOSTRRT, omplFOSVFRRT: our own implementations, experts/own.)
 #   omplRRTStarPMD-> RRTstar    Kautham's PMD-weighted cost is not available: path length
-#   omplFOSRRTStar, omplFOSRRT, omplFOSTRRT -> RRTstar / RRT  the synergy tree's sampling bias is ignored
 SUBSTITUTES: dict[str, tuple[str, str]] = {
     "omplRRTStarPMD": ("RRTstar", "RRT* with path length (Kautham's PMD cost is not available)"),
-    "omplFOSRRTStar": ("RRTstar", "RRT* without the synergy tree's sampling bias"),
-    "omplFOSRRT": ("RRT", "RRT without the synergy tree's sampling bias"),
-    "omplFOSTRRT": ("RRT", "RRT without the synergy tree's sampling bias"),
 }
 # Kautham planners without a counterpart: named in the error message.
 KAUTHAM_UNSUPPORTED = ("omplcRRT", "omplcRRTf16", "omplODERRTPlanner", "omplODEKPIECEPlanner",
@@ -137,7 +147,7 @@ OMPL_NAMES: dict[str, str] = {
     "FrontierNodeRatio": "frontierNodeRatio",  # TRRT's declared name
 }
 _NOT_PARAMS = {"Name", "ProblemDefinition", "ProjectionEvaluator", "DefaultConnectionStrategy"}
-_TYPES = {"bool": bool, "int": int, "float": float}
+_TYPES = {"bool": bool, "int": int, "float": float, "str": str}  # str: our planners' file paths
 
 
 @dataclass(frozen=True)
@@ -148,6 +158,10 @@ class Param:
 
     def coerce(self, value, planner: str):
         """A Python value of the setter's type, from a number, bool or string."""
+        if self.type is str:
+            if not isinstance(value, str) or not value.strip():
+                raise UserError(f"planner {planner}: parameter {self.name!r} needs a file path, got {value!r}")
+            return value
         try:
             if self.type is bool:
                 if isinstance(value, str):

@@ -15,7 +15,12 @@ _KAUTHAM_NAMES = {"range": "Range", "goal bias": "Goal Bias", "delaycc (0/1)": "
                   "failedexpansionscorefactor": "failedExpansionScoreFactor", "thread count": "Thread Count",
                   "max states failed": "Max States Failed", "t change factor": "T Change Factor",
                   "frontier threshold": "Frontier Threshold", "frontier nodes ratio": "Frontier Nodes Ratio",
-                  "min temp": "Min Temp", "init temp": "Init Temp", "k constant": "K Constant"}
+                  "min temp": "Min Temp", "init temp": "Init Temp", "k constant": "K Constant",
+                  "pmd bias": "PMD Bias", "time step": "Time Step", "admissible cost2come (0/1)": "Admissible Cost2Come (0/1)",
+                  "temp change factor": "Temp Change Factor", "frontier node ratio": "Frontier Node Ratio",
+                  "exploration": "Exploration", "initial lambda": "Initial Lambda", "update frequency": "Update Frequency",
+                  "use original extend (0/1)": "Use Original Extend (0/1)",
+                  "inefficiency threshold": "Inefficiency Threshold"}
 _GENERAL = ["_Max Planning Time", "_Simplify Solution", "_Incremental (0/1)"]
 _SAMPLER = "Sampler 0(r) 1(h) 2(sdk) 3(g) 4(gl)"
 _ROADMAP = {"PRM", "PRMstar"}  # planners that draw from the valid-state sampler
@@ -25,7 +30,10 @@ _PRM_SKIPPED = ["DistanceThreshold", "BounceDistanceThreshold", "BounceSteps", "
 def _ompl_row(kname: str, target: str, note: str) -> dict:
     spec = planner_spec(target)
     honours = list(_GENERAL) + [_KAUTHAM_NAMES[k] for k, v in PLANNER.items() if v in spec.params]
-    honours.append("Optimize none(0)/dist(1)/clear(2)/PMD(3) = 1")
+    if "synergy_tree" in spec.params:  # the FOS planners' objective is the tree's, not a choice
+        honours.append("<SynergyTree synergyTree=...>")
+    else:
+        honours.append("Optimize none(0)/dist(1)/clear(2)/PMD(3) = 1")
     ignores = ["_Speed Factor", "Cspace Drawn"]
     if target in _ROADMAP:
         honours.append(_SAMPLER)
@@ -40,7 +48,7 @@ def _ompl_row(kname: str, target: str, note: str) -> dict:
 
 
 def catalog() -> list[dict]:
-    rows = [_ompl_row(k, t, "ours: our implementation of OMPL's algorithm (experts/own)"
+    rows = [_ompl_row(k, t, (planner_spec(t).info.note or "ours: our implementation of OMPL's algorithm (experts/own)")
                       if planner_spec(t).info.impl else "") for k, t in KAUTHAM_ALIASES.items()]
     rows += [_ompl_row(k, t, f"substitute: {how}") for k, (t, how) in SUBSTITUTES.items()]
     from ..experts.grid import GRID_PLANNERS

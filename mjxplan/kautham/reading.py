@@ -14,6 +14,7 @@ from ..scene import Obstacle, Robot
 from ..spaces import Space
 
 from .controls import HOME_KEYS, Mapping, SE3_DOFS, home_quat
+from .synergy import read_synergy_tree
 
 log = logging.getLogger("mjxplan")
 
@@ -282,12 +283,22 @@ def _read_queries(root, source: str, rnames: list[str], onames: list[str]) -> li
     return out
 
 
-def _read_planner(root, source: str) -> dict:
+def _read_planner(root, source: str, problem: Path | None = None, roots=()) -> dict:
     params = root.find("Planner/Parameters")
     if params is None:
         return {}
     name_el = params.find("Name")
     out = {"name": (name_el.text or "").strip() if name_el is not None else "", "parameters": {}}
+    tree_el = params.find("SynergyTree")  # Kautham's FOS planners: <SynergyTree synergyTree="controls/x.xml"/>
+    if tree_el is not None and (tree_el.get("synergyTree") or "").strip() and problem is not None:
+        ref = tree_el.get("synergyTree").strip()
+        cand = Path(ref) if Path(ref).is_absolute() else problem.parent / ref  # beside the problem, as <Controls>
+        where = f"line {tree_el.sourceline}: <SynergyTree synergyTree={ref!r}>"
+        models.check_inside(cand, roots, source, where)
+        if not cand.is_file():
+            raise UserError(f"{source}: {where}: synergy tree file not found (looked for {cand})")
+        read_synergy_tree(cand)  # a bad tree fails the load, as in Kautham
+        out["synergy_tree"] = str(cand.resolve())
     for p in params.findall("Parameter"):
         pname = p.get("name")
         if not pname:
