@@ -114,7 +114,7 @@ def test_aliases_resolve():
     assert resolve_planner("omplRRTConnect") == "RRTConnect"
     assert resolve_planner("omplRRT") == "RRT"
     assert resolve_planner("omplKPIECE") == "KPIECE1"
-    assert resolve_planner("omplPRM") == "PRM"
+    assert resolve_planner("omplPRM") == "KauthamPRM"  # Kautham's PRM variant, ours (experts.kautham_prm)
     assert resolve_planner("rrtconnect") == "RRTConnect"
     assert set(planner_names(aliases=True)) >= set(planner_names()) | {"omplRRTStar", "omplKPIECE"}
 

@@ -132,7 +132,7 @@ def test_list_planners_view(capsys):
     assert main(["solve", "--list-planners"]) == 0
     out = capsys.readouterr().out
     prm = out[out.index("omplPRM "):].split("\n")[:3]
-    assert "Sampler 0(r)" in prm[1] and "DistanceThreshold" in prm[2]  # honoured / ignored, said plainly
+    assert "Sampler 0(r)" in prm[1] and "DistanceThreshold" in prm[1] and "Speed Factor" in prm[2]  # honoured / ignored
     for name in ("NF1Planner", "HFPlanner", "omplLazyRRT", "omplcRRTcar", "omplRRTStarPMD"):
         assert name in out
     assert main(["solve"]) == 2

@@ -89,8 +89,14 @@ class OmplExpert:
         except Exception:  # interpreter shutdown
             pass
 
-    def _new_planner(self):
-        p = getattr(self._og, self.spec.name)(self.si)
+    def _new_planner(self, seed: int = 0):
+        cls = self.spec.info.planner_class()
+        if getattr(cls, "native", False):  # ours on configuration arrays (experts.kautham_prm)
+            from .samplers import valid_sampler
+
+            p = cls(self.space, self.fast, valid_sampler(self.config.sampler, self.space, self.fast.valid_q, seed), seed)
+        else:
+            p = cls(self.si)
         for setter, value in self._setters:
             try:
                 getattr(p, setter)(value)
@@ -134,11 +140,15 @@ class OmplExpert:
             return PlanResult(None, False, math.inf, 0.0, "invalid_goal", self.fast.checks - c0)
 
         ou.RNG.setSeed(ompl_seed(seed))
+        native = getattr(self.spec.info.planner_class(), "native", False)
         if self.planner is None or not self.config.incremental:
-            self.planner = self._new_planner()
-            self.ss.setPlanner(self.planner)
+            self.planner = self._new_planner(seed)
+            if not native:
+                self.ss.setPlanner(self.planner)
         else:
-            self.planner.clearQuery()
+            self.planner.clear_query() if native else self.planner.clearQuery()
+        if native:
+            return self._solve_native(start, goal, c0)
         array_to_state(self.space, start, self._start)
         array_to_state(self.space, goal, self._goal)
         self.ss.setStartAndGoalStates(self._start, self._goal)
@@ -157,7 +167,23 @@ class OmplExpert:
             return PlanResult(None, False, math.inf, t_plan, "timeout" if name == "exact" else name,
                               self.fast.checks - c0, counter[0], t_plan)
 
-        path = self.ss.getSolutionPath()
+        return self._finish(self.ss.getSolutionPath(), start, goal, t0, t_plan, c0, counter[0])
+
+    def _solve_native(self, start, goal, c0) -> PlanResult:
+        counter = [0]
+        t0 = time.perf_counter()
+        q = self.planner.solve_q(start, goal, self._termination(counter))
+        t_plan = time.perf_counter() - t0
+        if q is None:
+            return PlanResult(None, False, math.inf, t_plan, "timeout", self.fast.checks - c0, counter[0], t_plan)
+        path = self._og.PathGeometric(self.si)
+        for x in q:  # append copies the state: one buffer serves
+            array_to_state(self.space, x, self._start)
+            path.append(self._start)
+        return self._finish(path, start, goal, t0, t_plan, c0, counter[0])
+
+    def _finish(self, path, start, goal, t0, t_plan, c0, iterations) -> PlanResult:
+        """Simplify a found path and make the result."""
         t1 = time.perf_counter()
         if self.config.simplify:
             simplifier = self._og.PathSimplifier(self.si)
@@ -171,10 +197,10 @@ class OmplExpert:
         if (len(q) < 2 and self.space.distance(start, goal) > _ENDPOINT_TOL) or \
                 self.space.distance(q[0], start) > _ENDPOINT_TOL or self.space.distance(q[-1], goal) > _ENDPOINT_TOL:
             # e.g. the wheel's AORRTC can report a zero-length "solution" on trivial queries
-            return PlanResult(None, False, math.inf, dt, "planner_error", checks, counter[0], t_plan, t_simp)
+            return PlanResult(None, False, math.inf, dt, "planner_error", checks, iterations, t_plan, t_simp)
         q[0], q[-1] = start, goal
         cost = float(np.sum(self.space.distance(q[:-1], q[1:]))) if len(q) > 1 else 0.0
-        return PlanResult(q, True, cost, dt, "exact", checks, counter[0], t_plan, t_simp)
+        return PlanResult(q, True, cost, dt, "exact", checks, iterations, t_plan, t_simp)
 
     def _path_array(self, path) -> np.ndarray:
         read = self.fast.read

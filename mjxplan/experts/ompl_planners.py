@@ -59,6 +59,8 @@ PLANNERS: dict[str, PlannerInfo] = {p.name: p for p in (
                 note="a helper thread looks for solutions while the roadmap grows: not reproducible"),
     PlannerInfo("PRMstar", optimizing=True, reproducible=False, exclude=("max_nearest_neighbors",),
                 note="a helper thread looks for solutions while the roadmap grows: not reproducible"),
+    PlannerInfo("KauthamPRM", reproducible=False, impl="mjxplan.experts.kautham_prm:KauthamPRM",
+                note="ours: Kautham's PRM (connection filter, near bounce walks, timed phases; experts.kautham_prm)"),
     PlannerInfo("KPIECE1", last_valid=True),
     PlannerInfo("BKPIECE1", last_valid=True),
     PlannerInfo("LBKPIECE1", last_valid=True),
@@ -75,7 +77,7 @@ KAUTHAM_ALIASES: dict[str, str] = {
     "omplRRT": "RRT",
     "omplRRTConnect": "RRTConnect",
     "omplRRTStar": "RRTstar",
-    "omplPRM": "PRM",
+    "omplPRM": "KauthamPRM",  # Kautham's myPRM: its connection filter and bounce walks need our own PRM
     "omplKPIECE": "KPIECE1",
     "omplBKPIECE": "KPIECE1",
 }

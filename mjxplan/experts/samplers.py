@@ -87,6 +87,56 @@ def sdk(index: int, dim: int) -> np.ndarray:
     return (cell + 0.5) / 2 ** k
 
 
+def valid_sampler(name: str, space, valid_q, seed: int = 0, rng=None):
+    """A function () -> a valid configuration (np.ndarray) or None after ATTEMPTS candidates.
+
+    The same sequences as `allocator`'s OMPL samplers, for our own planners
+    (experts.kautham_prm) that work on configuration arrays. "obstacle_based"
+    is OMPL's algorithm here: a free and a blocked uniform state, then the
+    last free state on the straight motion from the first toward the second.
+    """
+    if name not in SAMPLERS:
+        raise UserError(f"unknown valid-state sampler {name!r}; valid: {', '.join(SAMPLERS)}")
+    dim = cube_dim(space)
+    rng = np.random.default_rng(seed) if rng is None else rng
+    counter = [0]
+
+    def candidates() -> np.ndarray:
+        if name == "halton":
+            counter[0] += 1
+            return from_cube(space, halton(counter[0], dim))
+        if name == "sdk":
+            counter[0] += 1
+            return from_cube(space, sdk(counter[0] - 1, dim))
+        if name == "gaussian":
+            u1 = rng.random(dim)
+            u2 = np.clip(u1 + rng.normal(0.0, GAUSSIAN_STD, dim), 0.0, 1.0)
+            return from_cube(space, np.stack([u1, u2]))
+        return from_cube(space, rng.random((2 if name == "obstacle_based" else 1, dim)))
+
+    def sample():
+        for _ in range(ATTEMPTS):
+            qs = candidates()
+            ok = [bool(valid_q(q.tolist())) for q in qs]
+            if name == "gaussian":
+                if ok[0] != ok[1]:
+                    return qs[0] if ok[0] else qs[1]
+            elif name == "obstacle_based":
+                if ok[0] != ok[1]:
+                    free, blocked = (qs[0], qs[1]) if ok[0] else (qs[1], qs[0])
+                    last = free
+                    for t in np.linspace(0.0, 1.0, 33)[1:]:
+                        q = space.interpolate(free, blocked, t)
+                        if not valid_q(q.tolist()):
+                            return last
+                        last = q
+            elif ok[0]:
+                return qs[0]
+        return None
+
+    return sample
+
+
 def allocator(name: str, space, valid_q, seed: int = 0):
     """A function SpaceInformation -> ValidStateSampler for `name` (None for OMPL's uniform default)."""
     from ompl import base as ob
@@ -99,20 +149,8 @@ def allocator(name: str, space, valid_q, seed: int = 0):
         return None
     if name == "obstacle_based":
         return lambda si: ob.ObstacleBasedValidStateSampler(si)
-    dim = cube_dim(space)
     rng = np.random.default_rng(seed)
-    counter = [0]
-
-    def candidates() -> np.ndarray:
-        if name == "halton":
-            counter[0] += 1
-            return from_cube(space, halton(counter[0], dim))
-        if name == "sdk":
-            counter[0] += 1
-            return from_cube(space, sdk(counter[0] - 1, dim))
-        u1 = rng.random(dim)
-        u2 = np.clip(u1 + rng.normal(0.0, GAUSSIAN_STD, dim), 0.0, 1.0)
-        return from_cube(space, np.stack([u1, u2]))
+    draw = valid_sampler(name, space, valid_q, rng=rng)
 
     class _Sampler(ob.ValidStateSampler):
         def __init__(self, si):
@@ -120,20 +158,11 @@ def allocator(name: str, space, valid_q, seed: int = 0):
             self.setName(name)
 
         def sample(self, state) -> bool:
-            for _ in range(ATTEMPTS):
-                qs = candidates()
-                ok = [bool(valid_q(q.tolist())) for q in qs]
-                if name == "gaussian":
-                    if ok[0] == ok[1]:
-                        continue
-                    q = qs[0] if ok[0] else qs[1]
-                elif ok[0]:
-                    q = qs[0]
-                else:
-                    continue
-                array_to_state(space, q, state)
-                return True
-            return False
+            q = draw()
+            if q is None:
+                return False
+            array_to_state(space, q, state)
+            return True
 
         def sampleNear(self, state, near, distance) -> bool:  # OMPL's name
             if space.kind != "Rn":  # near-sampling on rotations: a global sample instead

@@ -15,10 +15,15 @@ sets `<Parameter name="...">value</Parameter>`s. Kautham's own names map as:
   _Speed Factor, Cspace Drawn -> ignored (Kautham's GUI animation and drawing)
   Sampler 0(r) 1(h) 2(sdk) 3(g) 4(gl) -> sampler uniform / halton / sdk / gaussian / obstacle_based
                           (experts.samplers: OMPL valid-state samplers, ours where the wheel lacks them)
+  DistanceThreshold, BounceDistanceThreshold, BounceSteps, MinGrowTime, MinExpandTime
+                          -> params of Kautham's PRM (omplPRM runs ours, experts.kautham_prm: the
+                             wheel's PRM has no connection filter)
 
 The leading underscore is optional (Kautham's XML files carry it, its C++
-drops it). Parameters of Kautham's own planner variants (Path Bias, Node
-Rejection, K-Neigh Factor, Cell Size, MinGrowTime, ...) and parameters the
+drops it). RRT*'s settings under Kautham's names (Use K-Nearest (0/1), K-Neigh
+Factor, Pruning (0/1), Informed Sampling (0/1), ...) map onto OMPL's RRT*.
+Parameters of Kautham's own planner variants (Path Bias, Node Rejection,
+Path Sampling Range Factor, Cell Size, maxNumSteps, ...) and parameters the
 chosen planner lacks are skipped with a warning, as Kautham itself does.
 Kautham's defaults apply when the file omits them: 10 s, simplification on
 (shorten and smooth), and Range 0.05 for its RRT, RRTConnect, RRT* and KPIECE.
@@ -41,6 +46,17 @@ PLANNER = {
     "range": "range", "goal bias": "goal_bias", "delaycc (0/1)": "delay_collision_checking",
     "maxnearestneighbors": "max_nearest_neighbors", "minvalidpathfraction": "min_valid_path_fraction",
     "failedexpansionscorefactor": "failed_expansion_score_factor",
+    # Kautham's PRM (experts.kautham_prm)
+    "distancethreshold": "distance_threshold", "bouncedistancethreshold": "bounce_distance_threshold",
+    "bouncesteps": "bounce_steps", "mingrowtime": "min_grow_time", "minexpandtime": "min_expand_time",
+    # OMPL RRT*'s own settings under Kautham's names (omplFOSRRTStarplanner.cpp; K-Neigh Factor scales
+    # RRT*'s k-nearest count as OMPL's rewire factor does)
+    "use k-nearest (0/1)": "use_k_nearest", "k-neigh factor": "rewire_factor",
+    "delay cc (0/1)": "delay_collision_checking", "pruning (0/1)": "tree_pruning",
+    "prune threshold": "prune_threshold", "pruned measure (0/1)": "pruned_measure",
+    "informed sampling (0/1)": "informed_sampling", "sample rejection (0/1)": "sample_rejection",
+    "new state rejection (0/1)": "new_state_rejection", "admissible cost2come (0/1)": "use_admissible_heuristic",
+    "focus search (0/1)": "focus_search", "num sampling attempts": "number_sampling_attempts",
 }
 DISPLAY_ONLY = {"speed factor", "cspace drawn"}
 OBJECTIVE = "optimize none(0)/dist(1)/clear(2)/pmd(3)"

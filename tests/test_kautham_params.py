@@ -1,0 +1,167 @@
+"""Kautham's planner parameters honoured: its PRM (connection filter, bounce walks) and RRT*'s settings."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjxplan.collision.checker import Checker
+from mjxplan.experts.fastcheck import FastValidity
+from mjxplan.experts.kautham_prm import KauthamPRM
+from mjxplan.experts.samplers import valid_sampler
+from mjxplan.scene import Geom, Obstacle, Robot, Scene
+from mjxplan.spaces import Space
+
+MAZE = Path(__file__).resolve().parents[1].parent / "shared" / "kautham-more" / "demos" / "OMPL_geo_demos" / "Cube_Maze_R2"
+
+
+def _wall_scene():
+    robot = Robot("dot", geoms=(Geom("sphere", (0.02,)),), mobile="R2", base_pos=(0, 0, 0))
+    wall = Obstacle("wall", (Geom("box", (0.05, 0.35, 0.1)),), pos=(0.5, 0.35, 0.0))
+    return Scene("wall", robot, (wall,), Space("Rn", (0.0, 0.0), (1.0, 1.0)), (0, 0, -0.1), (1, 1, 0.1))
+
+
+@pytest.fixture(scope="module")
+def fast():
+    return FastValidity(Checker(_wall_scene(), backend="cpu", copies=1), 0.005)
+
+
+def _roadmap(fast, n=300, **setters):
+    prm = KauthamPRM(fast.space, fast, valid_sampler("uniform", fast.space, fast.valid_q, seed=3), seed=3)
+    for name, value in setters.items():
+        getattr(prm, name)(value)
+    for _ in range(n):
+        prm.add_milestone(prm.sample())
+    return prm
+
+
+def _components(prm):
+    return len({prm._find(i) for i in range(prm.n)})
+
+
+def test_distance_threshold_bounds_every_edge_and_keeps_a_forest(fast):
+    short = _roadmap(fast, setDistanceThreshold=0.08)
+    lengths = [w for _, _, w in short.edges()]
+    assert lengths and max(lengths) < 0.08
+    assert len(lengths) == short.n - _components(short)  # Kautham's filter joins components only: no cycles
+    free = _roadmap(fast)  # Kautham's default threshold (10): the same samples get longer edges
+    assert max(w for _, _, w in free.edges()) > 0.08
+    assert _components(free) < _components(short)
+
+
+def test_max_nearest_neighbors_limits_connection_attempts(fast):
+    one = _roadmap(fast, 200, setMaxNearestNeighbors=1)
+    ten = _roadmap(fast, 200)
+    assert sum(one.attempts) - one.n <= 2 * one.n  # one attempt per milestone at most (two counters each)
+    assert sum(ten.attempts) > sum(one.attempts)
+
+
+def test_bounce_distance_threshold_bounds_bounce_targets(fast):
+    prm = KauthamPRM(fast.space, fast, lambda: None, seed=0)
+    center = np.array([0.2, 0.8])
+    prm.setBounceDistanceThreshold(0.1)
+    near = np.array([prm.bounce_target(center) for _ in range(200)])
+    d = np.linalg.norm(near - center, axis=1)
+    assert d.max() < 0.1 and d.mean() > 0.02  # inside the ball, not just the centre
+    prm.setBounceDistanceThreshold(0.0)  # Kautham: 0 means the whole space
+    far = np.linalg.norm(np.array([prm.bounce_target(center) for _ in range(200)]) - center, axis=1)
+    assert far.max() > 0.5
+
+
+def test_bounce_walk_adds_vertices_near_the_vertex(fast):
+    prm = _roadmap(fast, 20, setDistanceThreshold=0.05, setBounceDistanceThreshold=0.05)
+    n0 = prm.n
+    for v in range(n0):
+        prm._bounce(v)
+    new = prm.V[n0:prm.n]
+    assert len(new) > n0  # the walks made vertices
+    assert all(fast.valid_q(q.tolist()) for q in new)
+    nearest = np.min(np.linalg.norm(new[:, None] - prm.V[None, :n0], axis=2), axis=1)
+    assert nearest.max() < 0.05 * prm.bounce_steps  # each bounce target is within 0.05 of its walk's start
+
+
+def test_prm_solves_round_the_wall_and_stops_at_the_first_solution(fast):
+    prm = KauthamPRM(fast.space, fast, valid_sampler("gaussian", fast.space, fast.valid_q, seed=1), seed=1)
+    prm.setDistanceThreshold(0.2)
+    prm.setMinExpandTime(0.0)
+    calls = [0]
+
+    def ptc():
+        calls[0] += 1
+        return calls[0] > 20000
+    path = prm.solve_q((0.2, 0.2), (0.8, 0.2), ptc)
+    assert path is not None and calls[0] < 20000
+    q = np.array(path)
+    assert np.allclose(q[0], (0.2, 0.2)) and np.allclose(q[-1], (0.8, 0.2)) and q[:, 1].max() > 0.7
+    assert all(fast.motion_valid_q(a.tolist(), b.tolist()) for a, b in zip(q[:-1], q[1:]))
+    assert max(np.linalg.norm(np.diff(q, axis=0), axis=1)) < 0.2
+
+
+def test_kautham_prm_parameters_map_and_bad_values_are_one_line():
+    from mjxplan.errors import UserError
+    from mjxplan.kautham.planners import kautham_parameters
+
+    cfg, skipped = kautham_parameters({"name": "omplPRM", "parameters": {
+        "DistanceThreshold": "0.2", "BounceDistanceThreshold": 0.1, "BounceSteps": 3, "MinGrowTime": 0.3,
+        "MinExpandTime": 0.05, "MaxNearestNeighbors": 7, "Sampler 0(r) 1(h) 2(sdk) 3(g)": 3, "_Speed Factor": 1}})
+    assert not skipped and cfg.planner == "KauthamPRM" and cfg.sampler == "gaussian"
+    assert cfg.params == {"distance_threshold": 0.2, "bounce_distance_threshold": 0.1, "bounce_steps": 3,
+                          "min_grow_time": 0.3, "min_expand_time": 0.05, "max_nearest_neighbors": 7}
+    with pytest.raises(UserError, match="bounce_steps.*non-negative integer"):
+        kautham_parameters({"name": "omplPRM", "parameters": {"BounceSteps": 2.5}})
+
+
+def test_rrtstar_settings_under_kautham_names(fast):
+    from mjxplan.experts import make_expert
+    from mjxplan.kautham.planners import kautham_parameters
+
+    cfg, skipped = kautham_parameters({"name": "omplRRTStar", "parameters": {
+        "K-Neigh Factor": 2, "Use K-Nearest (0/1)": 0, "Informed Sampling (0/1)": 1, "Pruning (0/1)": 0,
+        "Admissible Cost2Come (0/1)": 1, "Num Sampling Attempts": 50, "Path Bias": 0.1}})
+    assert skipped == ["Path Bias"]  # Kautham's own RRT* variant: no OMPL counterpart
+    assert cfg.params["rewire_factor"] == 2.0 and cfg.params["use_k_nearest"] is False
+    assert cfg.params["informed_sampling"] is True and cfg.params["number_sampling_attempts"] == 50
+    from dataclasses import replace
+
+    r = make_expert(fast.checker, replace(cfg, time_limit=5.0, iterations=3000, clearance=0)).solve(
+        (0.2, 0.2), (0.8, 0.2), seed=1)
+    assert r.solved  # the wheel's RRT* takes every mapped setting
+
+
+def test_catalog_lists_honoured_parameters(capsys):
+    from mjxplan.cli import main
+
+    assert main(["solve", "--list-planners"]) == 0
+    out = capsys.readouterr().out
+    prm = out[out.index("omplPRM "):].split("\n")[:3]
+    assert "KauthamPRM" in prm[0]
+    for name in ("DistanceThreshold", "BounceDistanceThreshold", "BounceSteps", "MinGrowTime", "MinExpandTime",
+                 "MaxNearestNeighbors", "Sampler 0(r)"):
+        assert name in prm[1], name
+    star = out[out.index("omplRRTStar "):].split("\n")[:3]
+    assert "K-Neigh Factor" in star[1] and "Path Bias" in star[2]
+
+
+@pytest.mark.skipif(not MAZE.is_dir(), reason="../shared/kautham-more is absent")
+def test_bad_prm_parameter_exits_2_with_one_line(tmp_path, capsys):
+    from mjxplan.cli import main
+
+    out = tmp_path / "p.json"
+    assert main(["solve", str(MAZE / "OMPL_PRM_bigcube-maze2D_R2_g.xml"), "--out", str(out),
+                 "--param", "DistanceThreshold=0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "DistanceThreshold must be positive" in err and len(err.splitlines()) == 1
+    assert not out.exists()
+
+
+@pytest.mark.skipif(not MAZE.is_dir(), reason="../shared/kautham-more is absent")
+@pytest.mark.parametrize("sampler", ["r", "h", "sdk", "g"])
+def test_cube_maze_prm_demos_solve_within_their_limit(sampler):
+    from mjxplan.kautham.solve import solve_problem
+
+    p = solve_problem(MAZE / f"OMPL_PRM_bigcube-maze2D_R2_{sampler}.xml")
+    assert p.config.planner == "KauthamPRM" and p.config.time_limit == 1.5
+    assert p.config.params["distance_threshold"] == 0.2 and p.config.params["bounce_distance_threshold"] == 0.2
+    assert p.result.solved and p.result.plan_time <= 1.5 + 0.1
+    assert p.checker.paths_valid(p.result.path[None], [len(p.result.path)], p.config.resolution)[0]
