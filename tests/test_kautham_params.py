@@ -165,3 +165,33 @@ def test_cube_maze_prm_demos_solve_within_their_limit(sampler):
     assert p.config.params["distance_threshold"] == 0.2 and p.config.params["bounce_distance_threshold"] == 0.2
     assert p.result.solved and p.result.plan_time <= 1.5 + 0.1
     assert p.checker.paths_valid(p.result.path[None], [len(p.result.path)], p.config.resolution)[0]
+
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+
+
+@pytest.mark.skipif(not SHARED.is_dir(), reason="../shared is absent")
+@pytest.mark.parametrize("rel, name, words", [
+    ("kautham/demos/OMPL_ctrl_demos/Table_Rooms_SE2/OMPL_cRRTcar_table_rooms_SE2_easy.xml", "omplcRRTf16",
+     "F16 plane model"),
+    ("kautham-more/demos/OMPL_ode_demos/Car/k-PMPCar.xml", "KPIECEChainPlanner", "planar chain"),
+])
+def test_planners_without_our_robot_model_exit_2_with_the_reason(tmp_path, capsys, rel, name, words):
+    import re
+    import shutil
+
+    from mjxplan.cli import main
+
+    collection = rel.split("/demos/")[0]
+    shutil.copytree(SHARED / collection / "demos", tmp_path / "demos")
+    problem = tmp_path / "demos" / rel.split("/demos/")[1]
+    text = problem.read_text()
+    problem.write_text(re.sub(r"<Name>\w+</Name>", f"<Name>{name}</Name>", text, count=1))
+    out = tmp_path / "path.json"
+    assert main(["solve", str(problem), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and name in err and words in err and "no counterpart" in err
+    assert not out.exists()
+    assert main(["solve", "--list-planners"]) == 0
+    listed = capsys.readouterr().out
+    assert f"{name:<16} -> not supported (exit 2)" in listed

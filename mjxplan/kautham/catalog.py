@@ -60,6 +60,10 @@ def catalog() -> list[dict]:
             extra += ["SelectionRadius", "PruningRadius"]
         rows.append({"kautham": k, "runs": f"control {planner} ({model} model)", "note": "",
                      "honours": ctrl + extra, "ignores": ["_Speed Factor", "_Incremental (0/1)", "Duration"]})
+    from .planners import UNSUPPORTED_MODELS
+
+    for k, why in UNSUPPORTED_MODELS.items():
+        rows.append({"kautham": k, "runs": "not supported (exit 2)", "note": why, "honours": [], "ignores": []})
     from .ode_planners import ODE_PLANNERS
 
     for k, (planner, drive) in ODE_PLANNERS.items():
@@ -75,7 +79,9 @@ def format_catalog() -> str:
     lines = []
     for r in catalog():
         head = f"{r['kautham']:<16} -> {r['runs']}" + (f"  [{r['note']}]" if r["note"] else "")
-        lines += [head, f"{'':<16}    honours: {', '.join(r['honours'])}"]
+        lines.append(head)
+        if r["honours"]:
+            lines.append(f"{'':<16}    honours: {', '.join(r['honours'])}")
         if r["ignores"]:
             lines.append(f"{'':<16}    ignores: {', '.join(r['ignores'])}")
     return "\n".join(lines)
