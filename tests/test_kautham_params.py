@@ -195,3 +195,39 @@ def test_planners_without_our_robot_model_exit_2_with_the_reason(tmp_path, capsy
     assert main(["solve", "--list-planners"]) == 0
     listed = capsys.readouterr().out
     assert f"{name:<16} -> not supported (exit 2)" in listed
+
+
+def test_incremental_prm_keeps_its_roadmap_between_queries(fast):
+    from mjxplan.experts import ExpertConfig, make_expert
+
+    cfg = ExpertConfig(planner="omplPRM", params={"distance_threshold": 0.2}, time_limit=5.0, clearance=0,
+                       incremental=True)
+    ex = make_expert(fast.checker, cfg)
+    assert ex.solve((0.2, 0.2), (0.8, 0.2), seed=1).solved
+    n1 = ex.planner.n
+    r = ex.solve((0.15, 0.3), (0.85, 0.3), seed=2)
+    assert r.solved and ex.planner.n >= n1 + 2  # the old roadmap plus the new query's milestones
+    assert ex.planner.starts == [n1] and ex.planner.goals == [n1 + 1]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not SHARED.is_dir(), reason="../shared is absent")
+def test_ele_hole_prm_with_gaussian_sampler_solves_within_10s(tmp_path):
+    """Kautham's Ele_hole PRM (Gaussian sampler for the narrow hole), recreated from the RRTConnect demo."""
+    import re
+    import shutil
+
+    from mjxplan.kautham.solve import solve_problem
+
+    shutil.copytree(SHARED / "kautham" / "demos", tmp_path / "demos")
+    folder = tmp_path / "demos" / "OMPL_geo_demos" / "Ele_hole_SE3"
+    text = (folder / "OMPL_RRTConnect_ele_hole_SE3.xml").read_text()
+    block = ('<Name>omplPRM</Name><Parameter name="Max Planning Time">10.0</Parameter>'
+             '<Parameter name="MaxNearestNeighbors">10</Parameter><Parameter name="DistanceThreshold">100.0</Parameter>'
+             '<Parameter name="BounceDistanceThreshold">50.0</Parameter>'
+             '<Parameter name="Sampler 0(r) 1(h) 2(sdk) 3(g) 4(gl)">3</Parameter></Parameters>')
+    (folder / "prm.xml").write_text(re.sub(r"<Name>.*?</Parameters>", block, text, flags=re.S))
+    p = solve_problem(folder / "prm.xml", seed=1)
+    assert p.config.planner == "KauthamPRM" and p.config.sampler == "gaussian"
+    assert p.result.solved and p.result.plan_time <= 10.1
+    assert p.checker.paths_valid(p.result.path[None], [len(p.result.path)], p.config.resolution)[0]
