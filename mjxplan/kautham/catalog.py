@@ -7,22 +7,16 @@ settings the OMPL wheel offers no route to).
 """
 from __future__ import annotations
 
-from .planners import DISPLAY_ONLY, GENERAL, PLANNER
+from .planners import DISPLAY_ONLY, GENERAL, PLANNER, _key
 from ..experts.ompl_planners import KAUTHAM_ALIASES, SUBSTITUTES, planner_spec
 
-_KAUTHAM_NAMES = {"range": "Range", "goal bias": "Goal Bias", "delaycc (0/1)": "DelayCC (0/1)",
-                  "maxnearestneighbors": "MaxNearestNeighbors", "minvalidpathfraction": "minValidPathFraction",
-                  "failedexpansionscorefactor": "failedExpansionScoreFactor",
-                  "distancethreshold": "DistanceThreshold", "bouncedistancethreshold": "BounceDistanceThreshold",
-                  "bouncesteps": "BounceSteps", "mingrowtime": "MinGrowTime", "minexpandtime": "MinExpandTime",
-                  "use k-nearest (0/1)": "Use K-Nearest (0/1)", "k-neigh factor": "K-Neigh Factor",
-                  "delay cc (0/1)": "Delay CC (0/1)", "pruning (0/1)": "Pruning (0/1)",
-                  "prune threshold": "Prune Threshold", "pruned measure (0/1)": "Pruned Measure (0/1)",
-                  "informed sampling (0/1)": "Informed Sampling (0/1)",
-                  "sample rejection (0/1)": "Sample Rejection (0/1)",
-                  "new state rejection (0/1)": "New State Rejection (0/1)",
-                  "admissible cost2come (0/1)": "Admissible Cost2Come (0/1)", "focus search (0/1)": "Focus Search (0/1)",
-                  "num sampling attempts": "Num Sampling Attempts"}
+# Kautham's spelling of each PLANNER key (planners.py keys are normalised: lower case, no leading underscore)
+_SPELLED = ("Range", "Goal Bias", "DelayCC (0/1)", "MaxNearestNeighbors", "minValidPathFraction",
+            "failedExpansionScoreFactor", "DistanceThreshold", "BounceDistanceThreshold", "BounceSteps", "MinGrowTime",
+            "MinExpandTime", "Use K-Nearest (0/1)", "K-Neigh Factor", "Delay CC (0/1)", "Pruning (0/1)",
+            "Prune Threshold", "Pruned Measure (0/1)", "Informed Sampling (0/1)", "Sample Rejection (0/1)",
+            "New State Rejection (0/1)", "Admissible Cost2Come (0/1)", "Focus Search (0/1)", "Num Sampling Attempts")
+_KAUTHAM_NAMES = {_key(n): n for n in _SPELLED}
 _GENERAL = ["_Max Planning Time", "_Simplify Solution", "_Incremental (0/1)"]
 _SAMPLER = "Sampler 0(r) 1(h) 2(sdk) 3(g) 4(gl)"
 _ROADMAP = {"PRM", "PRMstar", "KauthamPRM"}  # planners that draw from the valid-state sampler
@@ -32,7 +26,7 @@ _OWN_VARIANTS = {"RRTstar": ["Path Bias", "Node Rejection", "Path Sampling Range
 
 def _ompl_row(kname: str, target: str, note: str) -> dict:
     spec = planner_spec(target)
-    honours = list(_GENERAL) + [_KAUTHAM_NAMES[k] for k, v in PLANNER.items() if v in spec.params]
+    honours = list(_GENERAL) + [_KAUTHAM_NAMES.get(k, k) for k, v in PLANNER.items() if v in spec.params]
     honours.append("Optimize none(0)/dist(1)/clear(2)/PMD(3) = 1")
     ignores = _OWN_VARIANTS.get(target, []) + ["_Speed Factor", "Cspace Drawn"]
     if target in _ROADMAP:
