@@ -4,6 +4,8 @@ A fresh planner and path simplifier are made for every query right after
 seeding OMPL's RNG, so a query's result depends only on (start, goal, seed),
 not on the queries solved before it in this process: a dataset is then the
 same whatever the number of workers or how queries are split among them.
+Our own planners marked `native` (experts.kautham_prm) plan on configuration
+arrays with the same validity checks; their paths are simplified as OMPL's.
 """
 from __future__ import annotations
 

@@ -31,7 +31,8 @@ class PlannerInfo:
     reproducible: bool = True  # same seed -> same path (with an iteration budget when optimizing)
     exclude: tuple[str, ...] = ()  # setters that exist but refuse to work
     note: str = ""
-    impl: str = ""  # "module:Class" of our own implementation (an ob.Planner subclass); empty: the wheel's class
+    impl: str = ""  # "module:Class" of our own implementation (an ob.Planner subclass, or a class with
+    # `native = True` that plans on configuration arrays: experts.kautham_prm); empty: the wheel's class
 
     def planner_class(self):
         """The class to construct with a SpaceInformation: the wheel's, or ours for planners it lacks."""
