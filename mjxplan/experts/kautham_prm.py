@@ -39,6 +39,7 @@ DEFAULT_BOUNCE_STEPS = 5
 DEFAULT_NEIGHBORS = 10
 DEFAULT_GROW_TIME, DEFAULT_EXPAND_TIME = 0.4, 0.2
 MIN_GROW_TIME = 0.2  # Kautham raises a smaller MinGrowTime to OMPL's ROADMAP_BUILD_TIME
+TREE_BATCH = 256  # vertices added between k-d tree rebuilds (Rn)
 
 
 class KauthamPRM:
@@ -91,6 +92,7 @@ class KauthamPRM:
         self.adj: list[list[tuple[int, float]]] = []
         self.starts: list[int] = []
         self.goals: list[int] = []
+        self._tree, self._tree_n = None, 0
 
     def clear_query(self) -> None:
         """Keep the roadmap (Kautham's _Incremental), forget the query's milestones."""
@@ -129,25 +131,42 @@ class KauthamPRM:
         self.adj[b].append((a, w))
         self._union(a, b)
 
-    def _distances(self, m: int) -> np.ndarray:
-        """Distances of vertices 0..m-1 to vertex m (the hot path: plain Euclidean for Rn)."""
+    def _neighbours(self, m: int) -> tuple[np.ndarray, np.ndarray]:
+        """(indices, distances) of the k nearest vertices before m closer than the threshold, nearest first.
+
+        Rn (Euclidean): a k-d tree over the older vertices, rebuilt every TREE_BATCH additions, plus the
+        newer ones by brute force; other spaces: brute force with the space's distance.
+        """
+        q, thr, k = self.V[m], self.distance_threshold, self.k
         if self.space.kind != "Rn":
-            return self.space.distance(self.V[:m], self.V[m])
-        diff = self.V[:m] - self.V[m]
-        return np.sqrt(np.einsum("ij,ij->i", diff, diff))
+            d = self.space.distance(self.V[:m], q)
+            idx = np.flatnonzero(d < thr)
+            dist = d[idx]
+        else:
+            if m - self._tree_n >= TREE_BATCH:
+                from scipy.spatial import cKDTree
+
+                self._tree, self._tree_n = cKDTree(self.V[:m]), m
+            diff = self.V[self._tree_n:m] - q
+            d_new = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+            idx = self._tree_n + np.flatnonzero(d_new < thr)
+            dist = d_new[idx - self._tree_n]
+            if self._tree is not None:
+                dt, it = self._tree.query(q, k=min(k, self._tree_n), distance_upper_bound=thr)
+                dt, it = np.atleast_1d(dt), np.atleast_1d(it)
+                keep = np.isfinite(dt)
+                idx, dist = np.concatenate([it[keep], idx]), np.concatenate([dt[keep], dist])
+        order = np.argsort(dist, kind="stable")[:k]
+        return idx[order], dist[order]
 
     def add_milestone(self, q) -> int:
         """A vertex joined to its k nearest through Kautham's filter (another component, closer than the threshold)."""
         m = self._vertex(q)
         if m == 0 or self.k <= 0:
             return m
-        d = self._distances(m)
-        near = np.flatnonzero(d < self.distance_threshold)  # the filter's distance test, for all at once
-        if near.size > self.k:
-            near = near[np.argpartition(d[near], self.k - 1)[: self.k]]
+        near, _ = self._neighbours(m)  # the filter's distance test, for all k at once
         qm = self.V[m].tolist()
-        for nb in near[np.argsort(d[near], kind="stable")]:
-            nb = int(nb)
+        for nb in near.tolist():
             if self._find(nb) == self._find(m):
                 continue
             self.attempts[nb] += 1
