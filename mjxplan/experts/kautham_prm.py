@@ -5,7 +5,8 @@ What Kautham changes in OMPL's PRM, each one a parameter here:
     DistanceThreshold        connection filter: a new milestone is joined to one of its
                              MaxNearestNeighbors nearest vertices only when that vertex is in
                              another connected component AND closer than the threshold (so no
-                             roadmap edge is as long as it, and the roadmap stays a forest)
+                             connection edge is as long as it; grown roadmaps are forests, bounce
+                             walks add their own edges)
     BounceDistanceThreshold  the expansion step's random bounce walk from a poorly connected
                              vertex v draws each bounce target uniformly among the states closer
                              to v than the threshold (100 tries, else v itself); 0: anywhere
