@@ -7,39 +7,39 @@ settings the OMPL wheel offers no route to).
 """
 from __future__ import annotations
 
-from .planners import DISPLAY_ONLY, GENERAL, PLANNER
+from .planners import DISPLAY_ONLY, GENERAL, PLANNER, _key
 from ..experts.ompl_planners import KAUTHAM_ALIASES, SUBSTITUTES, planner_spec
 
-_KAUTHAM_NAMES = {"range": "Range", "goal bias": "Goal Bias", "delaycc (0/1)": "DelayCC (0/1)",
-                  "maxnearestneighbors": "MaxNearestNeighbors", "minvalidpathfraction": "minValidPathFraction",
-                  "failedexpansionscorefactor": "failedExpansionScoreFactor", "thread count": "Thread Count",
-                  "max states failed": "Max States Failed", "t change factor": "T Change Factor",
-                  "frontier threshold": "Frontier Threshold", "frontier nodes ratio": "Frontier Nodes Ratio",
-                  "min temp": "Min Temp", "init temp": "Init Temp", "k constant": "K Constant",
-                  "pmd bias": "PMD Bias", "time step": "Time Step", "admissible cost2come (0/1)": "Admissible Cost2Come (0/1)",
-                  "temp change factor": "Temp Change Factor", "frontier node ratio": "Frontier Node Ratio",
-                  "exploration": "Exploration", "initial lambda": "Initial Lambda", "update frequency": "Update Frequency",
-                  "use original extend (0/1)": "Use Original Extend (0/1)",
-                  "inefficiency threshold": "Inefficiency Threshold"}
+# Kautham's spelling of each PLANNER key (planners.py keys are normalised: lower case, no leading underscore)
+_SPELLED = ("Range", "Goal Bias", "DelayCC (0/1)", "MaxNearestNeighbors", "minValidPathFraction",
+            "failedExpansionScoreFactor", "DistanceThreshold", "BounceDistanceThreshold", "BounceSteps", "MinGrowTime",
+            "MinExpandTime", "Use K-Nearest (0/1)", "K-Neigh Factor", "Delay CC (0/1)", "Pruning (0/1)",
+            "Prune Threshold", "Pruned Measure (0/1)", "Informed Sampling (0/1)", "Sample Rejection (0/1)",
+            "New State Rejection (0/1)", "Admissible Cost2Come (0/1)", "Focus Search (0/1)", "Num Sampling Attempts",
+            "Thread Count", "Max States Failed", "T Change Factor", "Frontier Threshold", "Frontier Nodes Ratio",
+            "Min Temp", "Init Temp", "K Constant", "PMD Bias", "Time Step", "Temp Change Factor",
+            "Frontier Node Ratio", "Exploration", "Initial Lambda", "Update Frequency", "Use Original Extend (0/1)",
+            "Inefficiency Threshold")
+_KAUTHAM_NAMES = {_key(n): n for n in _SPELLED}
 _GENERAL = ["_Max Planning Time", "_Simplify Solution", "_Incremental (0/1)"]
 _SAMPLER = "Sampler 0(r) 1(h) 2(sdk) 3(g) 4(gl)"
-_ROADMAP = {"PRM", "PRMstar"}  # planners that draw from the valid-state sampler
-_PRM_SKIPPED = ["DistanceThreshold", "BounceDistanceThreshold", "BounceSteps", "MinGrowTime", "MinExpandTime"]
+_ROADMAP = {"PRM", "PRMstar", "KauthamPRM"}  # planners that draw from the valid-state sampler
+_OWN_VARIANTS = {"RRTstar": ["Path Bias", "Node Rejection", "Path Sampling Range Factor"],  # Kautham's myRRTstar
+                 "KPIECE1": ["maxNumSteps"]}
 
 
 def _ompl_row(kname: str, target: str, note: str) -> dict:
     spec = planner_spec(target)
-    honours = list(_GENERAL) + [_KAUTHAM_NAMES[k] for k, v in PLANNER.items() if v in spec.params]
+    honours = list(_GENERAL) + [_KAUTHAM_NAMES.get(k, k) for k, v in PLANNER.items() if v in spec.params]
     if "synergy_tree" in spec.params:  # the FOS planners' objective is the tree's, not a choice
         honours.append("<SynergyTree synergyTree=...>")
     else:
         honours.append("Optimize none(0)/dist(1)/clear(2)/PMD(3) = 1")
-    ignores = ["_Speed Factor", "Cspace Drawn"]
+    ignores = _OWN_VARIANTS.get(target, []) + ["_Speed Factor", "Cspace Drawn"]
     if target in _ROADMAP:
         honours.append(_SAMPLER)
-        ignores = _PRM_SKIPPED + ignores  # the wheel's PRM has no connection filter or bounce settings
     runs = f"mjxplan {target}" if spec.info.impl else f"OMPL {target}"
-    if spec.info.impl:  # ours grow a fresh tree for every query
+    if spec.info.impl and not spec.info.planner_class().incremental:  # these grow a fresh tree for every query
         honours.remove("_Incremental (0/1)")
         ignores = ["_Incremental (0/1)"] + ignores
     if target == "TRRT":
@@ -67,6 +67,10 @@ def catalog() -> list[dict]:
             extra += ["SelectionRadius", "PruningRadius"]
         rows.append({"kautham": k, "runs": f"control {planner} ({model} model)", "note": "",
                      "honours": ctrl + extra, "ignores": ["_Speed Factor", "_Incremental (0/1)", "Duration"]})
+    from .planners import UNSUPPORTED_MODELS
+
+    for k, why in UNSUPPORTED_MODELS.items():
+        rows.append({"kautham": k, "runs": "not supported (exit 2)", "note": why, "honours": [], "ignores": []})
     from .ode_planners import ODE_PLANNERS
 
     for k, (planner, drive) in ODE_PLANNERS.items():
@@ -82,7 +86,9 @@ def format_catalog() -> str:
     lines = []
     for r in catalog():
         head = f"{r['kautham']:<16} -> {r['runs']}" + (f"  [{r['note']}]" if r["note"] else "")
-        lines += [head, f"{'':<16}    honours: {', '.join(r['honours'])}"]
+        lines.append(head)
+        if r["honours"]:
+            lines.append(f"{'':<16}    honours: {', '.join(r['honours'])}")
         if r["ignores"]:
             lines.append(f"{'':<16}    ignores: {', '.join(r['ignores'])}")
     return "\n".join(lines)

@@ -23,10 +23,15 @@ sets `<Parameter name="...">value</Parameter>`s. Kautham's own names map as:
   _Speed Factor, Cspace Drawn -> ignored (Kautham's GUI animation and drawing)
   Sampler 0(r) 1(h) 2(sdk) 3(g) 4(gl) -> sampler uniform / halton / sdk / gaussian / obstacle_based
                           (experts.samplers: OMPL valid-state samplers, ours where the wheel lacks them)
+  DistanceThreshold, BounceDistanceThreshold, BounceSteps, MinGrowTime, MinExpandTime
+                          -> params of Kautham's PRM (omplPRM runs ours, experts.own.kautham_prm: the
+                             wheel's PRM has no connection filter)
 
 The leading underscore is optional (Kautham's XML files carry it, its C++
-drops it). Parameters of Kautham's own planner variants (Path Bias, Node
-Rejection, K-Neigh Factor, Cell Size, MinGrowTime, ...) and parameters the
+drops it). RRT*'s settings under Kautham's names (Use K-Nearest (0/1), K-Neigh
+Factor, Pruning (0/1), Informed Sampling (0/1), ...) map onto OMPL's RRT*.
+Parameters of Kautham's own planner variants (Path Bias, Node Rejection,
+Path Sampling Range Factor, Cell Size, maxNumSteps, ...) and parameters the
 chosen planner lacks are skipped with a warning, as Kautham itself does.
 Kautham's defaults apply when the file omits them: 10 s, simplification on
 (shorten and smooth), and Range 0.05 for its RRT, RRTConnect, RRT*, KPIECE, LazyRRT,
@@ -58,6 +63,17 @@ PLANNER = {
     "temp change factor": "temp_change_factor", "frontier node ratio": "frontierNodeRatio",
     "exploration": "exploration", "initial lambda": "initial_lambda", "update frequency": "update_frequency",
     "use original extend (0/1)": "original_extend", "inefficiency threshold": "inefficiency_threshold",
+    # Kautham's PRM (experts.own.kautham_prm)
+    "distancethreshold": "distance_threshold", "bouncedistancethreshold": "bounce_distance_threshold",
+    "bouncesteps": "bounce_steps", "mingrowtime": "min_grow_time", "minexpandtime": "min_expand_time",
+    # OMPL RRT*'s own settings under Kautham's names (omplFOSRRTStarplanner.cpp; K-Neigh Factor scales
+    # RRT*'s k-nearest count as OMPL's rewire factor does)
+    "use k-nearest (0/1)": "use_k_nearest", "k-neigh factor": "rewire_factor",
+    "delay cc (0/1)": "delay_collision_checking", "pruning (0/1)": "tree_pruning",
+    "prune threshold": "prune_threshold", "pruned measure (0/1)": "pruned_measure",
+    "informed sampling (0/1)": "informed_sampling", "sample rejection (0/1)": "sample_rejection",
+    "new state rejection (0/1)": "new_state_rejection",
+    "focus search (0/1)": "focus_search", "num sampling attempts": "number_sampling_attempts",
 }
 # our own planners' Kautham parameters (experts/own: omplpRRT, omplTRRT)
 PLANNER.update({"thread count": "thread_count", "max states failed": "max_states_failed",
@@ -119,8 +135,22 @@ def apply_kautham_parameter(config: ExpertConfig, raw: str, value, strict: bool 
     return None
 
 
+# Kautham planners whose robot model has no counterpart here: the reason, said in one line.
+# omplcRRTf16/omplcSSTf16 (src/planner/omplc/omplcRRTf16planner.cpp): an F16 plane, x' = R(q) (u0, 0, 0)
+# and body rotation rates u0 tan(u_i) / Length about x, y, z, on a full SE3 state.
+# KPIECEChainPlanner (omplOpenDE, PlanarChainEnvironment): a fixed-base chain of revolute joints whose hinge
+# velocity servos are driven by 2 controls, the goal region on the last link's position.
+_F16 = ("Kautham's F16 plane model (an SE3 pose steered by speed and roll/pitch/yaw angles) has no counterpart: "
+        "mjxplan's kinodynamic models are planar (unicycle, diffdrive, car, car2)")
+_CHAIN = ("Kautham's ODE planar chain (a fixed-base arm whose 2 joint servos are the controls, the goal on its last "
+          "link's position) has no counterpart: mjxplan's physics expert drives a planar mobile base (SE2 state)")
+UNSUPPORTED_MODELS = {"omplcRRTf16": _F16, "omplcSSTf16": _F16, "KPIECEChainPlanner": _CHAIN}
+
+
 def kautham_defaults(planner: str, base: ExpertConfig | None = None) -> ExpertConfig:
     """Kautham's settings for a freshly made planner (10 s, simplify, Range 0.05 where it has one)."""
+    if planner in UNSUPPORTED_MODELS:
+        raise UserError(f"planner {planner!r}: {UNSUPPORTED_MODELS[planner]}")
     name = resolve_planner(planner)
     base = base or ExpertConfig()
     params = {"range": KAUTHAM_DEFAULT_RANGE} if name in _RANGE_DEFAULT_PLANNERS else {}

@@ -67,6 +67,7 @@ class OwnPlanner:
 
     name = ""
     batched = False  # uses motions_valid: its multi-copy models are compiled with the expert
+    incremental = False  # honours config.incremental (keeps its tree/roadmap between queries)
 
     def __init__(self, checker: Checker, config: ExpertConfig):
         setters = validate_config(config)
@@ -77,7 +78,7 @@ class OwnPlanner:
         self.max_extent = float(self.space.max_extent)
         self.rng = np.random.default_rng(0)
         self._samples, self._drawn = np.zeros((0, self.dim)), 0
-        if config.incremental and self.name not in _WARNED:
+        if config.incremental and not self.incremental and self.name not in _WARNED:
             _WARNED.add(self.name)
             logging.getLogger("mjxplan").warning("planner %s (ours): incremental is not honoured; every query "
                                                  "grows a fresh tree", self.name)
