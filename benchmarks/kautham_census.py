@@ -35,7 +35,7 @@ def supported_planners() -> dict[str, str]:
     """Kautham planner name -> how mjxplan runs it (the catalogue of `mjxplan solve --list-planners`)."""
     from mjxplan.kautham.catalog import catalog
 
-    return {r["kautham"]: r["note"] for r in catalog()}
+    return {r["kautham"]: r["note"] for r in catalog() if not r["runs"].startswith("not supported")}
 
 
 def _base_kinds(scene) -> str:
