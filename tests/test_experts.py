@@ -6,6 +6,7 @@ from mjxplan.errors import UserError
 from mjxplan.kautham.planners import expert_config_from_kautham
 from mjxplan.experts import ExpertConfig, make_expert, planner_names, planner_params, resolve_planner
 from mjxplan.experts.fastcheck import FastValidity
+from mjxplan.experts.ompl_planners import PLANNERS
 from mjxplan.kautham.planners import kautham_parameters
 from mjxplan.scene import Geom, Obstacle, Robot, Scene, box
 from mjxplan.scenes import make_family
@@ -45,8 +46,11 @@ def test_query_needs_a_detour(se2):
 @pytest.mark.parametrize("name", [n for n in planner_names() if "synergy_tree" not in planner_params(n)])
 def test_every_planner_solves_and_its_path_passes_the_dense_check(se2, name):
     _, checker = se2
-    expert = make_expert(checker, ExpertConfig(planner=name, time_limit=0.25))
-    r = expert.solve(START, GOAL, seed=1)
+    if PLANNERS[name].impl:  # ours run in Python: an iteration budget, so the outcome does not hang on the load
+        config = ExpertConfig(planner=name, time_limit=60.0, iterations=20000)
+    else:
+        config = ExpertConfig(planner=name, time_limit=0.25)
+    r = make_expert(checker, config).solve(START, GOAL, seed=1)
     assert r.solved and r.status == "exact", (name, r.status)
     assert np.allclose(r.path[0], START) and np.allclose(r.path[-1], GOAL)
     assert len(r.path) >= 3  # had to go around the wall
