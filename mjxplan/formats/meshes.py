@@ -69,17 +69,29 @@ def _read_mesh(path: Path) -> list[tuple[np.ndarray, np.ndarray]]:
             T, gname = obj.graph[node]
             g = obj.geometry[gname]
             if isinstance(g, trimesh.Trimesh) and len(g.faces) and len(g.vertices) >= 4:
-                parts += _soup_parts(np.asarray(g.vertices) @ T[:3, :3].T + T[:3, 3], np.asarray(g.faces), path)
+                v = np.asarray(g.vertices) @ T[:3, :3].T + T[:3, 3]
+                parts += _split_parts(trimesh.Trimesh(v, np.asarray(g.faces), process=False), path)
     elif isinstance(obj, trimesh.Trimesh):
-        obj.merge_vertices()  # STL repeats vertices per facet; parts are found on the welded mesh
-        pieces = obj.split(only_watertight=False) if len(obj.faces) else []
-        if 1 < len(pieces) <= MAX_SPLIT:
-            parts = [(np.asarray(p.vertices), np.asarray(p.faces)) for p in pieces]
-        elif len(obj.faces):
-            parts = _soup_parts(np.asarray(obj.vertices), np.asarray(obj.faces), path, pieces=len(pieces))
+        parts = _split_parts(obj, path)
     if not parts:
         raise UserError(f"{path}: the mesh has no triangles")
     return [(scale * v.astype(float), f.astype(np.int64)) for v, f in parts]
+
+
+def _split_parts(mesh, path: Path) -> list:
+    """The connected parts of a mesh (each collides as its own convex hull), or `_soup_parts`.
+
+    STL repeats vertices per facet and COLLADA geometries are often several boxes in one
+    node (TIAGo's torso: 11 boxes around the shoulder), so parts are found on the welded
+    mesh: one hull over them all would fill the concavities (false self-collisions).
+    """
+    mesh.merge_vertices()
+    pieces = mesh.split(only_watertight=False) if len(mesh.faces) else []
+    if 1 < len(pieces) <= MAX_SPLIT:
+        return [(np.asarray(p.vertices), np.asarray(p.faces)) for p in pieces]
+    if not len(mesh.faces):
+        return []
+    return _soup_parts(np.asarray(mesh.vertices), np.asarray(mesh.faces), path, pieces=len(pieces))
 
 
 def _soup_parts(v: np.ndarray, f: np.ndarray, path: Path, pieces: int | None = None) -> list:

@@ -1,0 +1,48 @@
+"""Failures found by running Kautham demo problems recreated from the public repository (issue 14)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+trimesh = pytest.importorskip("trimesh")
+
+
+def _l_shape() -> "trimesh.Trimesh":
+    """Two boxes in one mesh, an L whose convex hull would fill the corner between the arms."""
+    a = trimesh.creation.box(extents=[2.0, 0.2, 0.2])
+    a.apply_translation([1.0, 0.0, 0.0])
+    b = trimesh.creation.box(extents=[0.2, 2.0, 0.2])
+    b.apply_translation([0.0, 1.0, 0.0])
+    return trimesh.util.concatenate([a, b])
+
+
+def test_collada_node_of_several_boxes_collides_as_its_parts(tmp_path):
+    # TIAGo's torso_lift_collision.dae: 11 boxes in one COLLADA node; one hull over them all
+    # put the arm inside the torso at every folded pose (start and goal "in collision").
+    from mjxplan.formats.meshes import load_geoms
+
+    path = tmp_path / "l.dae"
+    path.write_bytes(trimesh.exchange.dae.export_collada(_l_shape()))
+    geoms = load_geoms(path)
+    assert len(geoms) == 2
+    corner = np.array([1.0, 1.0, 0.0])  # free: between the two arms
+    for g in geoms:
+        lo, hi = g.vertices.min(0), g.vertices.max(0)
+        assert not np.all((lo <= corner) & (corner <= hi))
+
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+TORSO = SHARED / "kautham-more/demos/models/robots/tiago/tiago/meshes/torso/torso_lift_collision.dae"
+
+
+@pytest.mark.skipif(not TORSO.is_file(), reason="../shared/kautham-more is absent")
+def test_tiago_torso_collision_mesh_keeps_its_boxes():
+    from mjxplan.formats.meshes import _read_mesh
+
+    parts = _read_mesh(TORSO)
+    assert len(parts) == 11  # the column, the shoulder plates, ...: each its own hull
+    # the arm's shoulder sits in front of the column (x > 0.12) at mid height: no part covers it
+    p = np.array([0.17, -0.11, -0.18])
+    assert not any(np.all((v.min(0) <= p) & (p <= v.max(0))) for v, _ in parts)
