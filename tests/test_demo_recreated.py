@@ -46,3 +46,22 @@ def test_tiago_torso_collision_mesh_keeps_its_boxes():
     # the arm's shoulder sits in front of the column (x > 0.12) at mid height: no part covers it
     p = np.array([0.17, -0.11, -0.18])
     assert not any(np.all((v.min(0) <= p) & (p <= v.max(0))) for v, _ in parts)
+
+
+def test_invalid_start_says_which_bodies_collide(tmp_path, capsys):
+    # the recreated TIAGo counter demos failed with a bare "status invalid_start"
+    import shutil
+
+    from mjxplan.cli import main
+
+    src = Path(__file__).resolve().parent / "fixtures" / "kautham"
+    shutil.copytree(src / "models", tmp_path / "models")
+    shutil.copytree(src / "problems" / "r2", tmp_path / "r2")
+    xml = tmp_path / "r2" / "r2.xml"
+    # the square's start on the block (InitObs 0.5 0.75: x 1.0, y 0.5; the square's x = 2 (0.5 (c - 0.5) + 0.5))
+    xml.write_text(xml.read_text().replace("<Init>0.25 0.5</Init>", "<Init>0.5 0.75</Init>", 1))
+    out = tmp_path / "path.json"
+    assert main(["solve", str(xml), "--out", str(out), "--time", "1"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "status invalid_start; the start collides: " in err[0] and "obstacle block" in err[0]
+    assert not out.exists()

@@ -70,8 +70,12 @@ def run(args) -> int:
                             params=_params(args.param), iterations=args.iterations)
     r = problem.result
     if not r.solved:
+        from ..collision.why import invalid_query_reason
+
+        q = getattr(problem, "_query", None) or (None, None)  # the query the planner was given
         print(f"mjxplan solve: no solution within {problem.config.time_limit:g} s "
-              f"({problem.config.planner}, status {r.status})", file=sys.stderr)
+              f"({problem.config.planner}, status {r.status}{invalid_query_reason(problem.checker, *q, r.status)})",
+              file=sys.stderr)
         return 1
     path = r.path
     ccfg = getattr(problem, "control_config", None)
