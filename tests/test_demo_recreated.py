@@ -65,3 +65,19 @@ def test_invalid_start_says_which_bodies_collide(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "status invalid_start; the start collides: " in err[0] and "obstacle block" in err[0]
     assert not out.exists()
+
+
+def test_dh_robot_file_exits_2_with_one_line(tmp_path, capsys):
+    # Kautham's TX90_Hand_PMDs (in the version read) and F16 demos name .dh robots; Kautham itself refuses them
+    from mjxplan.cli import main
+
+    (tmp_path / "robots").mkdir()
+    (tmp_path / "robots" / "arm.dh").write_text("<robot/>")
+    problem = tmp_path / "p.xml"
+    problem.write_text('<Problem name="p"><Robot robot="robots/arm.dh" scale="1"><Limits name="X" min="0" max="1"/>'
+                       '</Robot><Planner><Parameters><Name>omplRRTConnect</Name></Parameters></Planner></Problem>')
+    out = tmp_path / "path.json"
+    assert main(["solve", str(problem), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and ".dh robot format is not supported" in err and "URDF" in err
+    assert not out.exists()

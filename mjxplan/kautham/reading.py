@@ -121,6 +121,9 @@ def _read_body(el, kind: str, models_dir: Path, roots, source: str, cache: dict)
     if path is None:
         raise UserError(f"{source}: {where}: model file not found (looked in {', '.join(str(c.parent) for c in cands)})")
     models.check_inside(path, roots, source, where)
+    if path.suffix.lower() == ".dh":  # Kautham's robot.cpp refuses these too
+        raise UserError(f"{source}: {where}: Kautham's .dh robot format is not supported (Kautham itself no longer "
+                        "reads it: convert the robot to URDF)")
     scale = _num(el, "scale", source, 1.0)
     if scale <= 0:
         raise UserError(f"{source}: {where}: scale must be positive, got {scale}")
