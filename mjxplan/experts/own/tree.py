@@ -51,6 +51,26 @@ class Tree:
         self.removed += k
         return k
 
+    def add_many(self, Q, parents) -> np.ndarray:
+        """Add states Q[m] with their parents (each before its own children); their indices."""
+        m = len(Q)
+        while self.n + m > len(self.q):
+            self.q = np.concatenate([self.q, np.empty_like(self.q)])
+            self.parent = np.concatenate([self.parent, np.empty_like(self.parent)])
+            self.alive = np.concatenate([self.alive, np.zeros_like(self.alive)])
+        i = self.n
+        self.q[i:i + m], self.parent[i:i + m], self.alive[i:i + m] = Q, parents, True
+        self.n += m
+        return np.arange(i, i + m)
+
+    def kill(self, idx) -> int:
+        """Mark nodes idx removed (a caller that knows the subtree: `remove` finds it)."""
+        idx = np.asarray(idx, dtype=np.int64)
+        k = int(self.alive[idx].sum())
+        self.alive[idx] = False
+        self.removed += k
+        return k
+
     @property
     def states(self) -> np.ndarray:
         return self.q[:self.n]
