@@ -8,30 +8,29 @@ invalid edge is removed with its whole subtree and the search goes on.
 Parameters, as OMPL's: `range` (0: 0.2 * the space's maximum extent) and
 `goal_bias` (0.05).
 
-In R^n the growth runs in blocks, with the same result as one sample at a
-time: a block of samples is drawn, all their nearest nodes are found in one
-batched query (`nn_batch.ForestNN`) against the tree as it stands, and all
-are steered at once; the samples are then accepted in order up to the first
-one whose nearest node would have been a node added earlier in the same
-block (or the first that reaches the goal), and the rest is redone against
-the grown tree. Unchecked growth is the whole of LazyRRT's loop, so this is
-where its time went (one Python-level nearest query per sample).
+In R^n the unchecked growth (LazyRRT's whole loop between goal hits) runs
+compiled (`jit_tree.lazy_grow`: a KD-tree and the steering in numba), 256
+samples a call; the samples, the order and the result are those of one
+sample at a time. Other spaces take the Python loop (`Tree.nearest`).
 """
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
 from .base import OwnPlanner
-from .nn_batch import ForestNN
+from .jit_tree import lazy_grow, warm_up
 from .tree import Tree
 
-BLOCK_MAX = 256  # samples per block (conflicts grow with the block; the tree's size limits them)
+CHUNK = 256  # samples drawn (and grown, compiled) per call: the time limit is checked between calls
 
 
 class LazyRRT(OwnPlanner):
     name = "LazyRRT"
+
+    def __init__(self, checker, config):
+        super().__init__(checker, config)
+        if self.space.kind == "Rn":
+            warm_up()  # compile (or load) the kernels with the expert, not inside the planning time
 
     def defaults(self) -> None:
         self.range, self.goal_bias = 0.0, 0.05
@@ -52,7 +51,7 @@ class LazyRRT(OwnPlanner):
         self._checked[0] = True
         self.invalidated = self.edge_checks = 0
         if self.space.kind == "Rn":
-            return self._plan_blocks(tree, np.asarray(goal, dtype=float), step)
+            return self._plan_jit(tree, np.asarray(goal, dtype=float), step)
         while not self.stop():
             target = self.sample_or_goal(goal, self.goal_bias)
             near = tree.nearest(target)
@@ -83,8 +82,9 @@ class LazyRRT(OwnPlanner):
                 return None
         return [tree.q[j] for j in branch]
 
-    def _plan_blocks(self, tree, goal, step):
-        nn, rng, space = ForestNN(tree), self.rng, self.space
+    def _plan_jit(self, tree, goal, step):
+        """R^n: the unchecked growth runs compiled (jit_tree.lazy_grow), CHUNK samples a call."""
+        rng, space = self.rng, self.space
         children: list[list[int]] = [[]]
 
         def remove(j: int) -> None:  # j and its subtree, found through the children lists
@@ -97,9 +97,7 @@ class LazyRRT(OwnPlanner):
             tree.kill(out)
 
         while True:
-            size = min(BLOCK_MAX, max(8, 4 * int(math.sqrt(tree.n - tree.removed))))
-            if self._budget > 0:
-                size = min(size, self._budget - self._iters)
+            size = CHUNK if self._budget <= 0 else min(CHUNK, self._budget - self._iters)
             if size <= 0 or self.stop(0):
                 return None
             bias = rng.random(size) < self.goal_bias
@@ -107,45 +105,16 @@ class LazyRRT(OwnPlanner):
             T[bias] = goal
             pos = 0
             while pos < size:
-                S = T[pos:]
-                near, new, at_goal = self._block(tree, nn.query(S), S, goal, step)
-                a = int(at_goal[0]) + 1 if len(at_goal) else len(S)
-                near, new = near[:a], new[:a]
-                ids = tree.add_many(new, near)
-                children.extend([] for _ in range(a))
-                for p, i in zip(near.tolist(), ids.tolist()):
+                tree.reserve(size - pos)
+                n0 = tree.n
+                tree.n, used, hit = lazy_grow(tree.q, tree.parent, tree.alive, tree.left, tree.right, tree.axis,
+                                              n0, T[pos:], goal, step, tree.stack)
+                children.extend([] for _ in range(tree.n - n0))
+                for i, p in enumerate(tree.parent[n0:tree.n].tolist(), n0):
                     children[p].append(i)
-                self._iters += a
-                pos += a
-                if len(at_goal):
-                    path = self._check_branch(tree, int(ids[-1]), remove)
+                self._iters += used
+                pos += used
+                if hit:
+                    path = self._check_branch(tree, tree.n - 1, remove)
                     if path is not None:
                         return path
-
-    def _block(self, tree, nearest, S, goal, step):
-        """Parents and new states of samples S[m] taken in order, as one at a time would: the
-        batched nearest (old tree) is corrected, sample by sample, wherever a node added earlier
-        in the block is nearer (then the new state is steered from that node instead)."""
-        near, dn = nearest
-        n0, m = tree.n, len(S)
-        A = tree.q[near]
-        new = np.where((dn <= step)[:, None], S, A + (S - A) * np.minimum(1.0, step / np.maximum(dn, 1e-300))[:, None])
-        if m > 1:
-            dd = np.sqrt(((S[:, None, :] - new[None, :, :]) ** 2).sum(-1))
-            conflict = np.tril(dd < dn[:, None], -1)
-            c = 0
-            while True:
-                rows = conflict[c:].any(axis=1)
-                if not rows.any():
-                    break
-                c += int(np.argmax(rows))  # the first sample whose nearest is a node of this block
-                k = int(np.argmin(dd[c, :c]))
-                near[c] = n0 + k
-                d = float(dd[c, k])
-                new[c] = S[c] if d <= step else new[k] + (S[c] - new[k]) * (step / d)
-                conflict[c] = False
-                dd[:, c] = np.sqrt(((S - new[c]) ** 2).sum(-1))
-                conflict[c + 1:, c] = dd[c + 1:, c] < dn[c + 1:]
-                c += 1
-        at_goal = np.flatnonzero(((new - goal) ** 2).sum(-1) <= 1e-18)  # OwnPlanner.reached
-        return near, new, at_goal

@@ -5,6 +5,8 @@ import math
 
 import numpy as np
 
+from .jit_tree import kd_insert, kd_nearest, kd_rebuild
+
 
 class Tree:
     """A growing tree of states: `add(q, parent) -> index`, `nearest(q)`, `path_to(i)`, `remove(i)`.
@@ -22,15 +24,36 @@ class Tree:
         self.n = 0
         self.removed = 0
         self._kd, self._kd_idx, self._kd_m = None, np.zeros(0, dtype=np.int64), 0
+        self.jit = space.kind == "Rn"  # R^n: every node in jit_tree's compiled KD-tree (exact)
+        self._kd_dead = 0  # removed nodes still linked in that KD-tree
+        if self.jit:
+            self.left, self.right = np.full(capacity, -1, np.int64), np.full(capacity, -1, np.int64)
+            self.axis, self.stack = np.zeros(capacity, np.int64), np.zeros(capacity + 1, np.int64)
 
-    def add(self, q, parent: int = -1) -> int:
-        if self.n == len(self.q):
+    def reserve(self, m: int) -> None:
+        """Room for m more nodes (the arrays double)."""
+        while self.n + m > len(self.q):
             self.q = np.concatenate([self.q, np.empty_like(self.q)])
             self.parent = np.concatenate([self.parent, np.empty_like(self.parent)])
             self.alive = np.concatenate([self.alive, np.zeros_like(self.alive)])
+            if self.jit:
+                self.left = np.concatenate([self.left, np.full_like(self.left, -1)])
+                self.right = np.concatenate([self.right, np.full_like(self.right, -1)])
+                self.axis = np.concatenate([self.axis, np.zeros_like(self.axis)])
+                self.stack = np.zeros(len(self.q) + 1, np.int64)
+
+    def add(self, q, parent: int = -1) -> int:
+        if self.n == len(self.q):
+            self.reserve(1)
         i = self.n
         self.q[i], self.parent[i], self.alive[i] = q, parent, True
         self.n += 1
+        if self.jit:
+            if i:
+                kd_insert(self.q, self.left, self.right, self.axis, i)
+            else:
+                self.left[0] = self.right[0] = -1
+                self.axis[0] = 0
         return i
 
     def remove(self, i: int) -> int:
@@ -48,28 +71,27 @@ class Tree:
         dead &= self.alive[:n]
         self.alive[:n] &= ~dead
         k = int(dead.sum())
-        self.removed += k
+        self._removed(k)
         return k
-
-    def add_many(self, Q, parents) -> np.ndarray:
-        """Add states Q[m] with their parents (each before its own children); their indices."""
-        m = len(Q)
-        while self.n + m > len(self.q):
-            self.q = np.concatenate([self.q, np.empty_like(self.q)])
-            self.parent = np.concatenate([self.parent, np.empty_like(self.parent)])
-            self.alive = np.concatenate([self.alive, np.zeros_like(self.alive)])
-        i = self.n
-        self.q[i:i + m], self.parent[i:i + m], self.alive[i:i + m] = Q, parents, True
-        self.n += m
-        return np.arange(i, i + m)
 
     def kill(self, idx) -> int:
         """Mark nodes idx removed (a caller that knows the subtree: `remove` finds it)."""
         idx = np.asarray(idx, dtype=np.int64)
         k = int(self.alive[idx].sum())
         self.alive[idx] = False
-        self.removed += k
+        self._removed(k)
         return k
+
+    def _removed(self, k: int) -> None:
+        self.removed += k
+        if not self.jit:
+            return
+        self._kd_dead += k
+        if self._kd_dead > self.n - self.removed:  # relink the KD-tree from the live nodes
+            live = np.flatnonzero(self.alive[1:self.n]) + 1
+            order = live[np.random.default_rng(len(live)).permutation(len(live))]  # reproducible
+            kd_rebuild(self.q, self.left, self.right, self.axis, order)
+            self._kd_dead = 0
 
     @property
     def states(self) -> np.ndarray:
@@ -87,6 +109,12 @@ class Tree:
         return d
 
     def nearest(self, q) -> int:
+        if self.jit:
+            return int(kd_nearest(self.q, self.left, self.right, self.axis, self.alive,
+                                  np.asarray(q, dtype=float), self.stack)[0])
+        return self._nearest(q)
+
+    def _nearest(self, q) -> int:
         """The nearest live node (exact). Nodes 0..m-1 sit in a KD-tree over their position
         coordinates (all of R^n; x, y(, z) of SE2/SE3), newer ones in a buffer scanned linearly;
         the KD-tree is rebuilt when the buffer outgrows ~4 sqrt(m). For SE2/SE3 the position
