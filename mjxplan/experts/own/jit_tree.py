@@ -53,14 +53,17 @@ def kd_rebuild(q, left, right, axis, order):
 
 
 @njit(cache=True)
-def kd_nearest(q, left, right, axis, alive, x, stack):
-    """(index, squared distance) of the live node nearest to x; index -1 when none is live."""
+def kd_nearest(q, left, right, axis, alive, x, stack, plane):
+    """(index, squared distance) of the live node nearest to x; index -1 when none is live.
+    stack/plane: scratch arrays (a subtree to visit, the squared distance to its splitting plane)."""
     best, arg = np.inf, -1
     top = 0
-    stack[0] = 0
+    stack[0], plane[0] = 0, 0.0
     while top >= 0:
-        j = stack[top]
+        j, p = stack[top], plane[top]
         top -= 1
+        if p >= best:  # the whole subtree lies beyond the best distance found since it was pushed
+            continue
         d2 = 0.0
         for k in range(q.shape[1]):
             t = q[j, k] - x[k]
@@ -70,25 +73,26 @@ def kd_nearest(q, left, right, axis, alive, x, stack):
         a = axis[j]
         diff = x[a] - q[j, a]
         near, far = (left[j], right[j]) if diff < 0 else (right[j], left[j])
-        if far >= 0 and diff * diff < best:  # the far side only if the splitting plane is nearer
+        if far >= 0 and diff * diff < best:
             top += 1
-            stack[top] = far
+            stack[top], plane[top] = far, max(p, diff * diff)
         if near >= 0:
             top += 1
-            stack[top] = near
+            stack[top], plane[top] = near, p
     return arg, best
 
 
 @njit(cache=True)
-def lazy_grow(q, parent, alive, left, right, axis, n, samples, goal, step, stack):
+def lazy_grow(q, parent, alive, left, right, axis, n, samples, goal, step, stack, plane, child, sibling):
     """LazyRRT's unchecked growth over samples[m] in order: each is steered `step` from its
     nearest live node and added. Returns (n, used): the new node count and how many samples
     were used, and whether the last one reached the goal (distance <= 1e-9; it stops there).
-    The caller's arrays hold at least n + m nodes."""
+    child/sibling: each node's first child and next sibling (for `kill_subtree`). The
+    caller's arrays hold at least n + m nodes."""
     dim = q.shape[1]
     for s in range(samples.shape[0]):
         x = samples[s]
-        near, d2 = kd_nearest(q, left, right, axis, alive, x, stack)
+        near, d2 = kd_nearest(q, left, right, axis, alive, x, stack, plane)
         d = np.sqrt(d2)
         g2 = 0.0
         for k in range(dim):
@@ -101,6 +105,9 @@ def lazy_grow(q, parent, alive, left, right, axis, n, samples, goal, step, stack
             g2 += t * t
         parent[n] = near
         alive[n] = True
+        child[n] = -1
+        sibling[n] = child[near]
+        child[near] = n
         kd_insert(q, left, right, axis, n)
         n += 1
         if g2 <= 1e-18:
@@ -108,9 +115,33 @@ def lazy_grow(q, parent, alive, left, right, axis, n, samples, goal, step, stack
     return n, samples.shape[0], False
 
 
+@njit(cache=True)
+def kill_subtree(child, sibling, alive, j, stack):
+    """Mark node j and its live descendants removed (a removed node's are removed already);
+    returns how many. child/sibling as lazy_grow's."""
+    top, k = 0, 0
+    stack[0] = j
+    while top >= 0:
+        x = stack[top]
+        top -= 1
+        if not alive[x]:
+            continue
+        alive[x] = False
+        k += 1
+        c = child[x]
+        while c >= 0:
+            if alive[c]:
+                top += 1
+                stack[top] = c
+            c = sibling[c]
+    return k
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) the kernels on a toy tree, outside any planning time."""
     q = np.zeros((4, 2))
     left, right, axis = np.full(4, -1, np.int64), np.full(4, -1, np.int64), np.zeros(4, np.int64)
-    lazy_grow(q, np.full(4, -1, np.int64), np.ones(4, dtype=np.bool_), left, right, axis, 1,
-              np.ones((1, 2)), np.ones(2), 0.5, np.zeros(8, np.int64))
+    child, sibling, alive = np.full(4, -1, np.int64), np.full(4, -1, np.int64), np.ones(4, dtype=np.bool_)
+    lazy_grow(q, np.full(4, -1, np.int64), alive, left, right, axis, 1,
+              np.ones((1, 2)), np.ones(2), 0.5, np.zeros(8, np.int64), np.zeros(8), child, sibling)
+    kill_subtree(child, sibling, alive, 1, np.zeros(8, np.int64))

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import OwnPlanner
-from .jit_tree import lazy_grow, warm_up
+from .jit_tree import kill_subtree, lazy_grow, warm_up
 from .tree import Tree
 
 CHUNK = 256  # samples drawn (and grown, compiled) per call: the time limit is checked between calls
@@ -85,16 +85,10 @@ class LazyRRT(OwnPlanner):
     def _plan_jit(self, tree, goal, step):
         """R^n: the unchecked growth runs compiled (jit_tree.lazy_grow), CHUNK samples a call."""
         rng, space = self.rng, self.space
-        children: list[list[int]] = [[]]
+        child, sibling = np.full(1, -1, np.int64), np.full(1, -1, np.int64)
 
-        def remove(j: int) -> None:  # j and its subtree, found through the children lists
-            children[int(tree.parent[j])].remove(j)
-            stack, out = [j], []
-            while stack:
-                x = stack.pop()
-                out.append(x)
-                stack.extend(children[x])
-            tree.kill(out)
+        def remove(j: int) -> None:  # j and its subtree (compiled, through the child/sibling links)
+            tree.count_removed(kill_subtree(child, sibling, tree.alive, j, tree.stack))
 
         while True:
             size = CHUNK if self._budget <= 0 else min(CHUNK, self._budget - self._iters)
@@ -106,12 +100,11 @@ class LazyRRT(OwnPlanner):
             pos = 0
             while pos < size:
                 tree.reserve(size - pos)
-                n0 = tree.n
+                if len(child) < len(tree.q):
+                    child = np.concatenate([child, np.full(len(tree.q) - len(child), -1, np.int64)])
+                    sibling = np.concatenate([sibling, np.full(len(tree.q) - len(sibling), -1, np.int64)])
                 tree.n, used, hit = lazy_grow(tree.q, tree.parent, tree.alive, tree.left, tree.right, tree.axis,
-                                              n0, T[pos:], goal, step, tree.stack)
-                children.extend([] for _ in range(tree.n - n0))
-                for i, p in enumerate(tree.parent[n0:tree.n].tolist(), n0):
-                    children[p].append(i)
+                                              tree.n, T[pos:], goal, step, tree.stack, tree.plane, child, sibling)
                 self._iters += used
                 pos += used
                 if hit:

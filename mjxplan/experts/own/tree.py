@@ -29,6 +29,7 @@ class Tree:
         if self.jit:
             self.left, self.right = np.full(capacity, -1, np.int64), np.full(capacity, -1, np.int64)
             self.axis, self.stack = np.zeros(capacity, np.int64), np.zeros(capacity + 1, np.int64)
+            self.plane = np.zeros(capacity + 1)
 
     def reserve(self, m: int) -> None:
         """Room for m more nodes (the arrays double)."""
@@ -40,7 +41,7 @@ class Tree:
                 self.left = np.concatenate([self.left, np.full_like(self.left, -1)])
                 self.right = np.concatenate([self.right, np.full_like(self.right, -1)])
                 self.axis = np.concatenate([self.axis, np.zeros_like(self.axis)])
-                self.stack = np.zeros(len(self.q) + 1, np.int64)
+                self.stack, self.plane = np.zeros(len(self.q) + 1, np.int64), np.zeros(len(self.q) + 1)
 
     def add(self, q, parent: int = -1) -> int:
         if self.n == len(self.q):
@@ -71,7 +72,7 @@ class Tree:
         dead &= self.alive[:n]
         self.alive[:n] &= ~dead
         k = int(dead.sum())
-        self._removed(k)
+        self.count_removed(k)
         return k
 
     def kill(self, idx) -> int:
@@ -79,10 +80,11 @@ class Tree:
         idx = np.asarray(idx, dtype=np.int64)
         k = int(self.alive[idx].sum())
         self.alive[idx] = False
-        self._removed(k)
+        self.count_removed(k)
         return k
 
-    def _removed(self, k: int) -> None:
+    def count_removed(self, k: int) -> None:
+        """Note k nodes just marked dead (the KD-tree is relinked once they outnumber the live)."""
         self.removed += k
         if not self.jit:
             return
@@ -111,7 +113,7 @@ class Tree:
     def nearest(self, q) -> int:
         if self.jit:
             return int(kd_nearest(self.q, self.left, self.right, self.axis, self.alive,
-                                  np.asarray(q, dtype=float), self.stack)[0])
+                                  np.asarray(q, dtype=float), self.stack, self.plane)[0])
         return self._nearest(q)
 
     def _nearest(self, q) -> int:
