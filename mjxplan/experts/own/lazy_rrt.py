@@ -88,7 +88,7 @@ class LazyRRT(OwnPlanner):
         child, sibling = np.full(1, -1, np.int64), np.full(1, -1, np.int64)
 
         def remove(j: int) -> None:  # j and its subtree (compiled, through the child/sibling links)
-            tree.count_removed(kill_subtree(child, sibling, tree.alive, j, tree.stack))
+            tree.count_removed(kill_subtree(child, sibling, tree.alive, tree.kd, j, tree.stack))
 
         while True:
             size = CHUNK if self._budget <= 0 else min(CHUNK, self._budget - self._iters)
@@ -103,10 +103,12 @@ class LazyRRT(OwnPlanner):
                 if len(child) < len(tree.q):
                     child = np.concatenate([child, np.full(len(tree.q) - len(child), -1, np.int64)])
                     sibling = np.concatenate([sibling, np.full(len(tree.q) - len(sibling), -1, np.int64)])
-                tree.n, used, hit = lazy_grow(tree.q, tree.parent, tree.alive, tree.left, tree.right, tree.axis,
-                                              tree.n, T[pos:], goal, step, tree.stack, tree.plane, child, sibling)
+                tree.n, used, hit = lazy_grow(tree.q, tree.parent, tree.alive, tree.kd, tree.n, T[pos:], goal, step,
+                                              tree.stack, tree.plane, child, sibling)
                 self._iters += used
                 pos += used
+                if tree.n > max(4096, 2 * tree._kd_linked):  # insertion order is the growth's: rebalance
+                    tree.kd_relink()
                 if hit:
                     path = self._check_branch(tree, tree.n - 1, remove)
                     if path is not None:

@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from .jit_tree import kd_insert, kd_nearest, kd_rebuild
+from .jit_tree import kd_insert, kd_nearest, kd_rebuild, kd_root
 
 
 class Tree:
@@ -26,10 +26,10 @@ class Tree:
         self._kd, self._kd_idx, self._kd_m = None, np.zeros(0, dtype=np.int64), 0
         self.jit = space.kind == "Rn"  # R^n: every node in jit_tree's compiled KD-tree (exact)
         self._kd_dead = 0  # removed nodes still linked in that KD-tree
+        self._kd_linked = 0  # tree size at the last relink
         if self.jit:
-            self.left, self.right = np.full(capacity, -1, np.int64), np.full(capacity, -1, np.int64)
-            self.axis, self.stack = np.zeros(capacity, np.int64), np.zeros(capacity + 1, np.int64)
-            self.plane = np.zeros(capacity + 1)
+            self.kd = np.zeros((capacity, dim + 4))  # jit_tree's node records
+            self.stack, self.plane = np.zeros(capacity + 1, np.int64), np.zeros(capacity + 1)
 
     def reserve(self, m: int) -> None:
         """Room for m more nodes (the arrays double)."""
@@ -38,9 +38,7 @@ class Tree:
             self.parent = np.concatenate([self.parent, np.empty_like(self.parent)])
             self.alive = np.concatenate([self.alive, np.zeros_like(self.alive)])
             if self.jit:
-                self.left = np.concatenate([self.left, np.full_like(self.left, -1)])
-                self.right = np.concatenate([self.right, np.full_like(self.right, -1)])
-                self.axis = np.concatenate([self.axis, np.zeros_like(self.axis)])
+                self.kd = np.concatenate([self.kd, np.zeros_like(self.kd)])
                 self.stack, self.plane = np.zeros(len(self.q) + 1, np.int64), np.zeros(len(self.q) + 1)
 
     def add(self, q, parent: int = -1) -> int:
@@ -51,10 +49,9 @@ class Tree:
         self.n += 1
         if self.jit:
             if i:
-                kd_insert(self.q, self.left, self.right, self.axis, i)
+                kd_insert(self.kd, self.q, i)
             else:
-                self.left[0] = self.right[0] = -1
-                self.axis[0] = 0
+                kd_root(self.kd, self.q)
         return i
 
     def remove(self, i: int) -> int:
@@ -89,11 +86,15 @@ class Tree:
         if not self.jit:
             return
         self._kd_dead += k
-        if self._kd_dead > self.n - self.removed:  # relink the KD-tree from the live nodes
-            live = np.flatnonzero(self.alive[1:self.n]) + 1
-            order = live[np.random.default_rng(len(live)).permutation(len(live))]  # reproducible
-            kd_rebuild(self.q, self.left, self.right, self.axis, order)
-            self._kd_dead = 0
+        if self._kd_dead > self.n - self.removed:
+            self.kd_relink()
+
+    def kd_relink(self) -> None:
+        """Relink the KD-tree from the live nodes in a shuffled order (balanced on average)."""
+        live = np.flatnonzero(self.alive[1:self.n]) + 1
+        order = live[np.random.default_rng(len(live)).permutation(len(live))]  # reproducible
+        kd_rebuild(self.kd, self.q, order)
+        self._kd_dead, self._kd_linked = 0, self.n
 
     @property
     def states(self) -> np.ndarray:
@@ -112,8 +113,7 @@ class Tree:
 
     def nearest(self, q) -> int:
         if self.jit:
-            return int(kd_nearest(self.q, self.left, self.right, self.axis, self.alive,
-                                  np.asarray(q, dtype=float), self.stack, self.plane)[0])
+            return int(kd_nearest(self.kd, self.alive, np.asarray(q, dtype=float), self.stack, self.plane)[0])
         return self._nearest(q)
 
     def _nearest(self, q) -> int:
