@@ -86,7 +86,7 @@ class Tree:
         if not self.jit:
             return
         self._kd_dead += k
-        if self._kd_dead > self.n - self.removed:
+        if 2 * self._kd_dead > self.n - self.removed:
             self.kd_relink()
 
     def kd_relink(self) -> None:
