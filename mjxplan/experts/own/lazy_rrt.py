@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import OwnPlanner
-from .jit_tree import kill_subtree, lazy_grow, warm_up
+from .jit_tree import kill_subtree, lazy_grow
 from .tree import Tree
 
 CHUNK = 256  # samples drawn (and grown, compiled) per call: the time limit is checked between calls
@@ -26,11 +26,6 @@ CHUNK = 256  # samples drawn (and grown, compiled) per call: the time limit is c
 
 class LazyRRT(OwnPlanner):
     name = "LazyRRT"
-
-    def __init__(self, checker, config):
-        super().__init__(checker, config)
-        if self.space.kind == "Rn":
-            warm_up()  # compile (or load) the kernels with the expert, not inside the planning time
 
     def defaults(self) -> None:
         self.range, self.goal_bias = 0.0, 0.05

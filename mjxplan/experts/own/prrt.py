@@ -47,7 +47,7 @@ class pRRT(OwnPlanner):  # noqa: N801 (OMPL's name)
             bias = self.rng.random(k) < self.goal_bias
             targets = space.sample(self.rng, k)
             targets[bias] = goal
-            near = np.argmin(space.distance(tree.states[:, None], targets[None]), axis=0)
+            near = np.array([tree.nearest(x) for x in targets])  # the tree as it stood at the iteration's start
             A = tree.q[near]
             d = space.distance(A, targets)
             t = np.minimum(1.0, step / np.maximum(d, 1e-300))

@@ -5,7 +5,6 @@ import math
 
 import numpy as np
 
-from .jit_tree import kd_insert, kd_nearest, kd_rebuild, kd_root
 
 
 class Tree:
@@ -28,6 +27,9 @@ class Tree:
         self._kd_dead = 0  # removed nodes still linked in that KD-tree
         self._kd_linked = 0  # tree size at the last relink
         if self.jit:
+            from . import jit_tree  # numba: imported with the first R^n tree (OwnPlanner warms it up)
+
+            self._J = jit_tree
             self.kd = np.zeros((capacity, dim + 4))  # jit_tree's node records
             self.stack, self.plane = np.zeros(capacity + 1, np.int64), np.zeros(capacity + 1)
 
@@ -49,9 +51,9 @@ class Tree:
         self.n += 1
         if self.jit:
             if i:
-                kd_insert(self.kd, self.q, i)
+                self._J.kd_insert(self.kd, self.q, i)
             else:
-                kd_root(self.kd, self.q)
+                self._J.kd_root(self.kd, self.q)
         return i
 
     def remove(self, i: int) -> int:
@@ -93,7 +95,7 @@ class Tree:
         """Relink the KD-tree from the live nodes in a shuffled order (balanced on average)."""
         live = np.flatnonzero(self.alive[1:self.n]) + 1
         order = live[np.random.default_rng(len(live)).permutation(len(live))]  # reproducible
-        kd_rebuild(self.kd, self.q, order)
+        self._J.kd_rebuild(self.kd, self.q, order)
         self._kd_dead, self._kd_linked = 0, self.n
 
     @property
@@ -113,7 +115,7 @@ class Tree:
 
     def nearest(self, q) -> int:
         if self.jit:
-            return int(kd_nearest(self.kd, self.alive, np.asarray(q, dtype=float), self.stack, self.plane)[0])
+            return int(self._J.kd_nearest(self.kd, self.alive, np.asarray(q, dtype=float), self.stack, self.plane)[0])
         return self._nearest(q)
 
     def _nearest(self, q) -> int:
