@@ -263,8 +263,80 @@ def test_tree_nearest_is_exact_with_kd_tree_buffer_and_removals(kind):
         t.add(x, -1 if i == 0 else int(rng.integers(i)))
         if i % 97 == 50:
             t.remove(int(rng.integers(1, i)))
+        if i == 1000 and t.jit:
+            t.kd_relink()  # R^n's compiled KD-tree, relinked from the live nodes (as after many removals)
         if i % 5 == 0:
             q = space.sample(rng, 1)[0]
             d = t.distances(q)
             wrong += abs(d[t.nearest(q)] - d.min()) > 1e-12
-    assert wrong == 0 and t.removed > 0 and t._kd_m > 0
+    # R^n: the compiled KD-tree, relinked from the live nodes along the way; else scipy's, rebuilt
+    assert wrong == 0 and t.removed > 0 and (t._kd_linked > 0 if kind == "Rn" else t._kd_m > 0)
+
+
+def _lazy_reference(lazy, start, goal, seed):
+    """LazyRRT one sample at a time in plain Python (brute-force nearest), on the samples the
+    planner draws (CHUNK at a time from the query's Generator): the tree it ends with."""
+    from mjxplan.experts.own.lazy_rrt import CHUNK
+
+    rng, space, step = np.random.default_rng([seed % 2**63, 0x6D6A78]), lazy.space, lazy.range
+    t = Tree(Space("SE2", (0, 0), (1, 1)), space.dim)  # any non-R^n kind: no compiled KD-tree
+    t.add(start)
+    checked, iters, budget = {0}, 0, lazy.config.iterations
+    while iters < budget:
+        size = min(CHUNK, budget - iters)
+        bias = rng.random(size) < lazy.goal_bias
+        T = space.sample(rng, size)
+        T[bias] = goal
+        for x in T:
+            iters += 1
+            live = np.flatnonzero(t.alive[:t.n])
+            near = int(live[np.argmin(np.linalg.norm(t.q[live] - x, axis=1))])
+            d = np.linalg.norm(x - t.q[near])
+            i = t.add(x if d <= step else t.q[near] + (x - t.q[near]) * (step / d), near)
+            if np.sum((t.q[i] - goal) ** 2) > 1e-18:
+                continue
+            for j in t.path_to(i):
+                if j not in checked:
+                    if not lazy.fast.motion_valid_q(list(t.q[t.parent[j]]), list(t.q[j])):
+                        t.remove(j)
+                        break
+                    checked.add(j)
+            else:
+                return t
+    return t
+
+
+def test_lazy_rrt_compiled_growth_in_rn_is_one_sample_at_a_time():
+    """R^n: LazyRRT's compiled loop (jit_tree) ends with the very tree of the plain loop, and
+    its KD-tree (after subtree removals, unlinks and relinks) still gives exact nearest nodes."""
+    checker = Checker(narrow_r2(), backend="cpu")
+    start, goal = np.array([0.5, 2.0]), np.array([3.5, 2.0])
+    lazy = make_expert(checker, cfg("LazyRRT", params={"range": 0.1}, simplify=False, iterations=3000))
+    r = lazy.solve(start, goal, seed=5)
+    t, ref = lazy.tree, _lazy_reference(lazy, start, goal, 5)
+    assert lazy.invalidated > 0 and t.removed > 0 and t._kd_linked > 0
+    assert t.n == ref.n and np.array_equal(t.parent[:t.n], ref.parent[:ref.n])
+    assert np.allclose(t.q[:t.n], ref.q[:ref.n], atol=1e-12, rtol=0)
+    assert np.array_equal(t.alive[:t.n], ref.alive[:ref.n])
+    assert r.solved == bool(np.sum((t.q[t.n - 1] - goal) ** 2) <= 1e-18 and t.alive[t.n - 1])
+    rng = np.random.default_rng(1)
+    for q in rng.uniform(0, 4, size=(200, 2)):
+        d = np.where(t.alive[:t.n], np.linalg.norm(t.q[:t.n] - q, axis=1), np.inf)
+        assert d[t.nearest(q)] == d.min()
+    lazy.close()
+
+
+@pytest.mark.parametrize("kind", ["Rn", "SE2"])
+def test_lazy_rrt_never_rechecks_a_validated_edge(se2, kind):
+    if kind == "Rn":
+        checker, start, goal = Checker(narrow_r2(), backend="cpu"), np.array([0.5, 2.0]), np.array([3.5, 2.0])
+    else:
+        checker, start, goal = se2, START, GOAL
+    lazy = make_expert(checker, cfg("LazyRRT", params={"range": 0.2 if kind == "Rn" else 0.5}, simplify=False))
+    seen = []
+    check = lazy.motion_valid
+    lazy.motion_valid = lambda a, b: seen.append((tuple(a), tuple(b))) or check(a, b)
+    r = lazy.solve(start, goal, seed=2)
+    assert r.solved and lazy.invalidated > 0 and len(seen) == lazy.edge_checks
+    assert len(set(seen)) == len(seen)  # every edge checked at most once
+    lazy.close()
