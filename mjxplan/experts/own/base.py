@@ -68,7 +68,7 @@ class OwnPlanner:
     name = ""
     batched = False  # uses motions_valid: its multi-copy models are compiled with the expert
     incremental = False  # honours config.incremental (keeps its tree/roadmap between queries)
-    uses_tree = True  # grows a `Tree`: in R^n its compiled KD-tree (jit_tree) is loaded with the expert
+    nearest_queries = True  # asks `Tree.nearest`: in R^n its compiled KD-tree (jit_tree) loads with the expert
 
     def __init__(self, checker: Checker, config: ExpertConfig):
         setters = validate_config(config)
@@ -91,7 +91,7 @@ class OwnPlanner:
             for k in COPIES:
                 self._geom_copy(self.fast.batch(k))
         self._iters, self._budget, self._t_end, self._extra_checks = 0, 0, 0.0, 0
-        if self.uses_tree and self.space.kind == "Rn":
+        if self.nearest_queries and self.space.kind == "Rn":
             from .jit_tree import warm_up
 
             warm_up()  # numba's import and compile (or cache load), not inside the planning time

@@ -20,6 +20,7 @@ from .projection import ProjectionGrid
 
 class EST(OwnPlanner):
     name = "EST"
+    nearest_queries = False  # expands from projection cells: no nearest-neighbour queries
 
     def defaults(self) -> None:
         self.range, self.goal_bias = 0.0, 0.05

@@ -62,6 +62,13 @@ def kd_rebuild(kd, q, order):
 
 
 @njit(cache=True)
+def kd_rebuild_from(kd, q, lo, hi):
+    """Link nodes lo..hi-1 (in index order) into the KD-tree."""
+    for i in range(lo, hi):
+        kd_insert(kd, q, i)
+
+
+@njit(cache=True)
 def kd_nearest(kd, alive, x, stack, plane):
     """(index, squared distance) of the live node nearest to x; index -1 when none is live.
     stack/plane: scratch arrays (a subtree to visit, the squared distance to its splitting plane)."""
@@ -170,5 +177,8 @@ def warm_up() -> None:
     child, sibling, alive = np.full(4, -1, np.int64), np.full(4, -1, np.int64), np.ones(4, dtype=np.bool_)
     lazy_grow(q, np.full(4, -1, np.int64), alive, kd, 1, np.ones((1, 2)), np.ones(2), 0.5,
               np.zeros(8, np.int64), np.zeros(8), child, sibling)
-    kd_rebuild(kd, q, np.arange(1, 2))
+    kd_rebuild(kd, q, np.arange(1, 2))  # relinks the toy tree's node 1 (lazy_grow's)
+    kd_nearest(kd, alive, np.ones(2), np.zeros(8, np.int64), np.zeros(8))
+    kd_root(kd, q)
+    kd_rebuild_from(kd, q, 1, 2)
     kill_subtree(child, sibling, alive, kd, 1, np.zeros(8, np.int64))

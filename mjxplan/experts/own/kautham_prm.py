@@ -49,7 +49,7 @@ class KauthamPRM(OwnPlanner):
     """Kautham's PRM on one environment; setters named as the expert's parameters expect."""
 
     name = "KauthamPRM"
-    uses_tree = False  # a roadmap (scipy KD-tree): no compiled Tree to load
+    nearest_queries = False  # a roadmap (scipy KD-tree): no compiled Tree to load
     incremental = True  # config.incremental keeps the roadmap between queries
 
     def defaults(self) -> None:

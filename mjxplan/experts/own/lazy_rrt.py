@@ -95,11 +95,13 @@ class LazyRRT(OwnPlanner):
             pos = 0
             while pos < size:
                 tree.reserve(size - pos)
+                tree.kd_sync()
                 if len(child) < len(tree.q):
                     child = np.concatenate([child, np.full(len(tree.q) - len(child), -1, np.int64)])
                     sibling = np.concatenate([sibling, np.full(len(tree.q) - len(sibling), -1, np.int64)])
                 tree.n, used, hit = lazy_grow(tree.q, tree.parent, tree.alive, tree.kd, tree.n, T[pos:], goal, step,
                                               tree.stack, tree.plane, child, sibling)
+                tree._kd_n = tree.n  # lazy_grow linked its nodes
                 self._iters += used
                 pos += used
                 if tree.n > max(4096, 2 * tree._kd_linked):  # insertion order is the growth's: rebalance

@@ -41,6 +41,7 @@ class _Side:
 
 class SBL(OwnPlanner):
     name = "SBL"
+    nearest_queries = False  # expands from projection cells: no nearest-neighbour queries
 
     def defaults(self) -> None:
         self.range = 0.0

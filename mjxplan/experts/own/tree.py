@@ -23,15 +23,29 @@ class Tree:
         self.n = 0
         self.removed = 0
         self._kd, self._kd_idx, self._kd_m = None, np.zeros(0, dtype=np.int64), 0
-        self.jit = space.kind == "Rn"  # R^n: every node in jit_tree's compiled KD-tree (exact)
+        # R^n: nearest() through jit_tree's compiled KD-tree (exact), made at the first nearest()
+        # (a planner without nearest-neighbour queries, EST/SBL, never loads it)
+        self.jit = space.kind == "Rn"
+        self.kd = None  # jit_tree's node records, nodes 0.._kd_n-1 linked
+        self._kd_n = 0
         self._kd_dead = 0  # removed nodes still linked in that KD-tree
         self._kd_linked = 0  # tree size at the last relink
-        if self.jit:
-            from . import jit_tree  # numba: imported with the first R^n tree (OwnPlanner warms it up)
+
+    def kd_sync(self) -> None:
+        """Link the nodes added since the last call into the compiled KD-tree (made on first use)."""
+        if self.kd is None:
+            from . import jit_tree  # numba (OwnPlanner's warm_up imported and compiled it)
 
             self._J = jit_tree
-            self.kd = np.zeros((capacity, dim + 4))  # jit_tree's node records
-            self.stack, self.plane = np.zeros(capacity + 1, np.int64), np.zeros(capacity + 1)
+            cap = len(self.q)
+            self.kd = np.zeros((cap, self.q.shape[1] + 4))
+            self.stack, self.plane = np.zeros(cap + 1, np.int64), np.zeros(cap + 1)
+        if self._kd_n < self.n:
+            if self._kd_n == 0:
+                self._J.kd_root(self.kd, self.q)
+                self._kd_n = 1
+            self._J.kd_rebuild_from(self.kd, self.q, self._kd_n, self.n)
+            self._kd_n = self.n
 
     def reserve(self, m: int) -> None:
         """Room for m more nodes (the arrays double)."""
@@ -39,7 +53,7 @@ class Tree:
             self.q = np.concatenate([self.q, np.empty_like(self.q)])
             self.parent = np.concatenate([self.parent, np.empty_like(self.parent)])
             self.alive = np.concatenate([self.alive, np.zeros_like(self.alive)])
-            if self.jit:
+            if self.kd is not None:
                 self.kd = np.concatenate([self.kd, np.zeros_like(self.kd)])
                 self.stack, self.plane = np.zeros(len(self.q) + 1, np.int64), np.zeros(len(self.q) + 1)
 
@@ -49,11 +63,6 @@ class Tree:
         i = self.n
         self.q[i], self.parent[i], self.alive[i] = q, parent, True
         self.n += 1
-        if self.jit:
-            if i:
-                self._J.kd_insert(self.kd, self.q, i)
-            else:
-                self._J.kd_root(self.kd, self.q)
         return i
 
     def remove(self, i: int) -> int:
@@ -85,7 +94,7 @@ class Tree:
     def count_removed(self, k: int) -> None:
         """Note k nodes just marked dead (the KD-tree is relinked once they outnumber the live)."""
         self.removed += k
-        if not self.jit:
+        if self.kd is None:
             return
         self._kd_dead += k
         if 2 * self._kd_dead > self.n - self.removed:
@@ -96,7 +105,7 @@ class Tree:
         live = np.flatnonzero(self.alive[1:self.n]) + 1
         order = live[np.random.default_rng(len(live)).permutation(len(live))]  # reproducible
         self._J.kd_rebuild(self.kd, self.q, order)
-        self._kd_dead, self._kd_linked = 0, self.n
+        self._kd_dead, self._kd_linked, self._kd_n = 0, self.n, self.n
 
     @property
     def states(self) -> np.ndarray:
@@ -115,6 +124,7 @@ class Tree:
 
     def nearest(self, q) -> int:
         if self.jit:
+            self.kd_sync()
             return int(self._J.kd_nearest(self.kd, self.alive, np.asarray(q, dtype=float), self.stack, self.plane)[0])
         return self._nearest(q)
 
