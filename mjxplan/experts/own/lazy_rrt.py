@@ -40,7 +40,7 @@ class LazyRRT(OwnPlanner):
 
     def plan(self, start, goal):
         step = self.range_or_default(self.range)
-        tree = self.tree = Tree(self.space, self.dim)
+        tree = self.tree = Tree(self.space, self.dim, capacity=1 << 16)  # grows unchecked: fewer doublings
         tree.add(start)
         self._checked = np.zeros(1024, dtype=bool)  # edge parent -> i known valid (the root: its state is)
         self._checked[0] = True
