@@ -6,6 +6,7 @@ import math
 import numpy as np
 
 
+
 class Tree:
     """A growing tree of states: `add(q, parent) -> index`, `nearest(q)`, `path_to(i)`, `remove(i)`.
 
@@ -22,12 +23,43 @@ class Tree:
         self.n = 0
         self.removed = 0
         self._kd, self._kd_idx, self._kd_m = None, np.zeros(0, dtype=np.int64), 0
+        # R^n: nearest() through jit_tree's compiled KD-tree (exact), made at the first nearest()
+        # (a planner without nearest-neighbour queries, EST/SBL, never loads it)
+        self.jit = space.kind == "Rn"
+        self.kd = None  # jit_tree's node records, nodes 0.._kd_n-1 linked
+        self._kd_n = 0
+        self._kd_dead = 0  # removed nodes still linked in that KD-tree
+        self._kd_linked = 0  # tree size at the last relink
 
-    def add(self, q, parent: int = -1) -> int:
-        if self.n == len(self.q):
+    def kd_sync(self) -> None:
+        """Link the nodes added since the last call into the compiled KD-tree (made on first use)."""
+        if self.kd is None:
+            from . import jit_tree  # numba (OwnPlanner's warm_up imported and compiled it)
+
+            self._J = jit_tree
+            cap = len(self.q)
+            self.kd = np.zeros((cap, self.q.shape[1] + 4))
+            self.stack, self.plane = np.zeros(cap + 1, np.int64), np.zeros(cap + 1)
+        if self._kd_n < self.n:
+            if self._kd_n == 0:
+                self._J.kd_root(self.kd, self.q)
+                self._kd_n = 1
+            self._J.kd_rebuild_from(self.kd, self.q, self._kd_n, self.n)
+            self._kd_n = self.n
+
+    def reserve(self, m: int) -> None:
+        """Room for m more nodes (the arrays double)."""
+        while self.n + m > len(self.q):
             self.q = np.concatenate([self.q, np.empty_like(self.q)])
             self.parent = np.concatenate([self.parent, np.empty_like(self.parent)])
             self.alive = np.concatenate([self.alive, np.zeros_like(self.alive)])
+            if self.kd is not None:
+                self.kd = np.concatenate([self.kd, np.zeros_like(self.kd)])
+                self.stack, self.plane = np.zeros(len(self.q) + 1, np.int64), np.zeros(len(self.q) + 1)
+
+    def add(self, q, parent: int = -1) -> int:
+        if self.n == len(self.q):
+            self.reserve(1)
         i = self.n
         self.q[i], self.parent[i], self.alive[i] = q, parent, True
         self.n += 1
@@ -48,8 +80,32 @@ class Tree:
         dead &= self.alive[:n]
         self.alive[:n] &= ~dead
         k = int(dead.sum())
-        self.removed += k
+        self.count_removed(k)
         return k
+
+    def kill(self, idx) -> int:
+        """Mark nodes idx removed (a caller that knows the subtree: `remove` finds it)."""
+        idx = np.asarray(idx, dtype=np.int64)
+        k = int(self.alive[idx].sum())
+        self.alive[idx] = False
+        self.count_removed(k)
+        return k
+
+    def count_removed(self, k: int) -> None:
+        """Note k nodes just marked dead (the KD-tree is relinked once they outnumber the live)."""
+        self.removed += k
+        if self.kd is None:
+            return
+        self._kd_dead += k
+        if 2 * self._kd_dead > self.n - self.removed:
+            self.kd_relink()
+
+    def kd_relink(self) -> None:
+        """Relink the KD-tree from the live nodes in a shuffled order (balanced on average)."""
+        live = np.flatnonzero(self.alive[1:self.n]) + 1
+        order = live[np.random.default_rng(len(live)).permutation(len(live))]  # reproducible
+        self._J.kd_rebuild(self.kd, self.q, order)
+        self._kd_dead, self._kd_linked, self._kd_n = 0, self.n, self.n
 
     @property
     def states(self) -> np.ndarray:
@@ -67,6 +123,12 @@ class Tree:
         return d
 
     def nearest(self, q) -> int:
+        if self.jit:
+            self.kd_sync()
+            return int(self._J.kd_nearest(self.kd, self.alive, np.asarray(q, dtype=float), self.stack, self.plane)[0])
+        return self._nearest(q)
+
+    def _nearest(self, q) -> int:
         """The nearest live node (exact). Nodes 0..m-1 sit in a KD-tree over their position
         coordinates (all of R^n; x, y(, z) of SE2/SE3), newer ones in a buffer scanned linearly;
         the KD-tree is rebuilt when the buffer outgrows ~4 sqrt(m). For SE2/SE3 the position
