@@ -112,8 +112,11 @@ def _steps(page, wd: Path, tmp: Path, log: Path) -> None:
     wait_for("'envs': must be at least 1")
     for key, value in (("envs", "3"), ("paths_per_env", "10"), ("workers", "1"), ("scene", '{"family": "s2d"}')):
         field(key).fill(value)
+        field(key).press("Tab")  # commit the field: viser sends a value to the server when it settles
+        expect(field(key)).to_have_value(value)
+    page.wait_for_timeout(500)  # viser throttles its update messages: let the last one reach the server
     click("Apply")
-    wait_for("applied")
+    wait_for(re.compile(r"applied [a-z_, ]*paths_per_env"))
     click("Save")
     wait_for("saved")
     saved = json.loads((wd / "config.json").read_text())
