@@ -173,6 +173,8 @@ def apply_overrides(cfg: T, overrides: list[str]) -> T:
     return from_dict(type(cfg), data)
 
 
+
+
 def load(cls: type[T], path: str | Path | None = None, overrides: list[str] = (), legacy=None) -> T:
     """Defaults <- JSON file (optional) <- dotted overrides.
 
@@ -182,18 +184,13 @@ def load(cls: type[T], path: str | Path | None = None, overrides: list[str] = ()
     data: dict = {}
     if path is not None:
         p = Path(path)
-        try:
-            data = json.loads(p.read_text())
-        except FileNotFoundError:
-            raise UserError(f"{p}: config file not found") from None
-        except IsADirectoryError:
-            raise UserError(f"{p}: is a directory, not a JSON config file") from None
-        except UnicodeDecodeError:
-            raise UserError(f"{p}: not a text file (a JSON config is expected)") from None
-        except OSError as e:
-            raise UserError(f"{p}: cannot read the config file ({e.strerror or e})") from None
-        except json.JSONDecodeError as e:
-            raise UserError(f"{p}: invalid JSON ({e.msg} at line {e.lineno})") from None
+        if not p.exists():
+            raise UserError(f"{p}: config file not found")
+        if p.is_dir():
+            raise UserError(f"{p}: is a directory, not a JSON config file")
+        from .generation.dataset import read_json
+
+        data = read_json(p, "config file")
         if legacy is not None:
             data = legacy(data)
     cfg = from_dict(cls, data)

@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..generation.dataset import read_json
 from ..errors import UserError
 from .registry import register
 from .clouds import ALLOCATIONS, MODES_2D, obstacle_cloud, workspace_dim
@@ -188,12 +189,7 @@ def load_side(directory) -> dict[int, dict] | None:
     f = Path(directory) / "obstacles.json"
     if not f.is_file():
         return None
-    try:
-        data = json.loads(f.read_text())
-    except json.JSONDecodeError as e:
-        raise UserError(f"{f}: invalid JSON ({e.msg})") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise UserError(f"{f}: cannot read the side file ({e})") from None
+    data = read_json(f, "side file")
     try:
         return {int(e["env"]): e for e in data.get("envs", [])}
     except (AttributeError, KeyError, TypeError, ValueError):

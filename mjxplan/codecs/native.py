@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
-from ..generation.dataset import MANIFEST, SHARDS, STATS, Dataset
+from ..generation.dataset import MANIFEST, SHARDS, STATS, Dataset, read_json
 from ..outputs import check_dir_output, owned_by_us, write_marker
 from .registry import register
 from .clouds import ALLOCATIONS, MODES_2D, obstacle_cloud, workspace_dim
@@ -201,14 +201,9 @@ def load_native(directory, split: str) -> dict[str, np.ndarray]:
 
 def load_native_info(directory) -> dict:
     f = Path(directory) / "info.json"
-    try:
-        info = json.loads(f.read_text())
-    except FileNotFoundError:
-        raise UserError(f"{directory}: no info.json (not an encoded directory?)") from None
-    except json.JSONDecodeError as e:
-        raise UserError(f"{f}: invalid JSON ({e.msg})") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise UserError(f"{f}: cannot read info.json ({e})") from None
+    if not f.exists():
+        raise UserError(f"{directory}: no info.json (not an encoded directory?)")
+    info = read_json(f, "info.json")
     if not isinstance(info, dict):
         raise UserError(f"{f}: not an encoding's info.json (expected a JSON object)")
     need = {"space": dict, "workspace_dim": int, "cloud_points": int}

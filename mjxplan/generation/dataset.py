@@ -76,6 +76,19 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         raise
 
 
+def read_json(path, what: str):
+    """The parsed JSON of the file `path` (a `what`: "config file", "manifest", ...), or a one-line UserError."""
+    p = Path(path)
+    try:
+        return json.loads(p.read_text())
+    except json.JSONDecodeError as e:
+        raise UserError(f"{p}: invalid JSON ({e.msg} at line {e.lineno})") from None
+    except UnicodeDecodeError:
+        raise UserError(f"{p}: not a text file (a JSON {what} is expected)") from None
+    except OSError as e:
+        raise UserError(f"{p}: cannot read the {what} ({e.strerror or e})") from None
+
+
 def atomic_write_json(path: Path, obj) -> None:
     """Strict JSON (no NaN/Infinity, which other readers reject); a non-finite value is a UserError."""
     try:
@@ -179,12 +192,7 @@ class Dataset:
         mpath = root / MANIFEST
         if not mpath.is_file():
             raise UserError(f"{root}: not a dataset (no {MANIFEST})")
-        try:
-            manifest = json.loads(mpath.read_text())
-        except json.JSONDecodeError as e:
-            raise UserError(f"{mpath}: invalid JSON ({e})") from None
-        except (OSError, UnicodeDecodeError) as e:
-            raise UserError(f"{mpath}: cannot read the manifest ({e})") from None
+        manifest = read_json(mpath, "manifest")
         problem = manifest_problem(manifest)
         if problem:
             raise UserError(f"{mpath}: {problem}")
