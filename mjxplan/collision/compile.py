@@ -9,7 +9,8 @@ Layout of a compiled model:
   * collision bits: robot geoms contype=1, obstacles conaffinity=1 and
     contype=0, so only robot-obstacle pairs are generated; with
     `self_collision`, copy k also carries bit k+1 in both masks, so links of
-    one copy collide with each other but never with another copy.
+    one copy collide with each other but never with another copy; a URDF
+    robot's own pairs then follow Kautham's link rule (`link_rule`).
 
 The safety margin inflates the robot's geoms (box half extents, radii and
 half lengths grow by `margin`; mesh vertices move outward by `margin`):
@@ -31,6 +32,7 @@ import numpy as np
 
 from ..scene import Geom, Robot, Scene
 from ..spaces import Space
+from . import link_rule
 
 log = logging.getLogger("mjxplan")
 
@@ -199,7 +201,14 @@ def _add_robot(spec: mujoco.MjSpec, robot: Robot, k: int, margin: float) -> None
         top = child.worldbody.first_body()
         if top is None:
             raise ValueError(f"robot {robot.name!r}: its model has no body")
+        groups = link_rule.take(child, prefix)  # URDF robots: Kautham's link order
         base.add_frame().attach_body(top, prefix, "")
+        if robot.self_collision and groups is not None:
+            n_ex, n_pair = link_rule.apply(spec, base, groups, prefix)
+            if k == 0:
+                _log_once(f"robot {robot.name!r}: self-collision by Kautham's link rule (file order, links i, j "
+                          f"checked when j >= i + 2 and not parent-child): {n_ex} MuJoCo body pairs excluded, "
+                          f"{n_pair} geom pairs added")
 
 
 @dataclass
@@ -286,6 +295,8 @@ def structure_key(model: mujoco.MjModel) -> str:
     h = hashlib.sha1()
     for arr in (model.geom_type, model.geom_bodyid, model.geom_contype, model.geom_conaffinity, model.geom_dataid,
                 model.body_parentid, model.jnt_type, model.mesh_vertnum, model.mesh_vert, model.body_mocapid,
-                np.array([model.nq, model.nv, model.ngeom])):
+                np.array([model.nq, model.nv, model.ngeom]),
+                # explicit pairs and excludes (Kautham's link rule); empty, they leave the hash unchanged
+                model.pair_geom1, model.pair_geom2, model.exclude_signature):
         h.update(np.ascontiguousarray(arr).tobytes())
     return h.hexdigest()[:16]

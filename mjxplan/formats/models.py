@@ -9,7 +9,10 @@ prepares what MuJoCo cannot read itself:
   maze made of many Cubes becomes many boxes, never one hull of the lot;
   Inventor primitives stay primitives);
 * `<visual>` elements are dropped (only collision geometry matters; a link
-  with no `<collision>` collides with its visual, as in Kautham);
+  collides with its `<collision_checking>` elements when it has any, else
+  its `<collision>` ones, else its visual, as in Kautham's urdf.cpp); the
+  links' file order is recorded for Kautham's self-collision rule
+  (`collision.link_rule`);
 * Kautham's model `scale` multiplies geometry, joint origins and prismatic
   limits.
 
@@ -120,6 +123,7 @@ class _Assets:
         self.verts: dict[str, np.ndarray] = {}
         self.faces: dict[str, np.ndarray] = {}
         self.joint_of: dict[str, str] = {}  # URDF child link -> joint name (fixed joints vanish in MuJoCo)
+        self.links: list[str] = []  # URDF link names in file order (Kautham's link numbering)
 
     def add(self, vertices: np.ndarray, faces: np.ndarray | None) -> str:
         v = np.asarray(vertices, dtype=float)
@@ -176,7 +180,12 @@ def prepare_urdf(path: Path, roots, scale: float = 1.0, inertials: str = "geomet
         lname = link.get("name")
         if not lname:
             raise UserError(f"{source}: line {link.sourceline}: <link> without a name")
-        cols = link.findall("collision")
+        cols = link.findall("collision_checking")
+        if cols:  # Kautham's collision model of a link: its <collision_checking> elements when it has any
+            for c in link.findall("collision"):
+                link.remove(c)
+        else:
+            cols = link.findall("collision")
         vis = link.findall("visual")
         if not cols:  # Kautham collides a link without collision model with its visual
             for v in vis:
@@ -193,7 +202,7 @@ def prepare_urdf(path: Path, roots, scale: float = 1.0, inertials: str = "geomet
             geo = col.find("geometry")
             shape = geo[0] if geo is not None and len(geo) else None
             if shape is None:
-                raise UserError(f"{source}: line {col.sourceline}: <collision> of link {lname!r} has no geometry")
+                raise UserError(f"{source}: line {col.sourceline}: <{col.tag}> of link {lname!r} has no geometry")
             tag = shape.tag
             S = np.diag([scale, scale, scale, 1.0])
             if tag == "box":
@@ -227,6 +236,7 @@ def prepare_urdf(path: Path, roots, scale: float = 1.0, inertials: str = "geomet
                 parent.insert(idx, _collision_elements(g, assets, f"{lname}_c{k}"))
                 idx += 1
                 k += 1
+    assets.links = [link.get("name") for link in root.findall("link")]  # Kautham's link order: file order
     for joint in root.findall("joint"):
         child = joint.find("child")
         if child is not None and child.get("link"):
@@ -430,6 +440,10 @@ def load_model(path, roots=None, scale: float = 1.0, joint_values: dict | None =
                 mesh.userface = assets.faces[mesh.file].astype(np.int32).ravel().tolist()
                 mesh.uservert = assets.verts[mesh.file].ravel().tolist()
                 mesh.file = ""
+        if assets.links:
+            from ..collision import link_rule
+
+            link_rule.record(spec, [assets.links])  # self-collision follows Kautham's link rule
         try:
             mjcf = spec.to_xml()
         except Exception as e:

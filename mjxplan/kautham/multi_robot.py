@@ -21,8 +21,9 @@ The planning space is Rn over all parts in Kautham's robot order (per robot:
 x, y[, z][, yaw] - or, for SE3, the moved axes of x y z then yaw pitch
 roll - then its planned joints; a planar yaw is bounded by what the controls
 reach, so it needs no wrapping). Robot-robot contacts are checked with
-robot-obstacle ones (the compound robot has self-collision on; MuJoCo skips
-parent-child pairs, i.e. a link and the link it hangs from).
+robot-obstacle ones (the compound robot has self-collision on: links of two
+robots are always checked, links of one robot by Kautham's rule, see
+`collision.link_rule`).
 
 `scene.meta["kautham"]["robots"]` holds every robot's control mapping and
 `["space"] = {"kind": "multi", "parts": [...]}` how each maps into the
@@ -43,6 +44,7 @@ from . import compound_export, se3_base
 from .controls import Mapping
 from .reading import _compiled, _fixed_joint_values
 from .writing import _cntr_xml, _export_controls, _export_robot, _safe_name
+from ..collision import link_rule
 from ..formats import models
 from ..formats.inventor import axis_angle_quat
 
@@ -82,7 +84,7 @@ def build(bodies, maps, infos, roots, cache, source: str, models) -> tuple[Robot
     spec = mujoco.MjSpec()
     spec.compiler.degree = False
     top = spec.worldbody.add_body(name="robots")
-    planned, low, high, names, parts = [], [], [], [], []
+    planned, low, high, names, parts, groups = [], [], [], [], [], []
     J = mujoco.mjtJoint
     for b, d, info in zip(bodies, maps, infos):
         m = Mapping(d)
@@ -138,6 +140,7 @@ def build(bodies, maps, infos, roots, cache, source: str, models) -> tuple[Robot
         names += [f"{b.name}/{c}" for c in part["coords"]]
         if rob.mjcf is not None:
             child = mujoco.MjSpec.from_string(rob.mjcf)
+            groups += link_rule.take(child, prefix) or []  # Kautham's link rule holds within each robot
             first = child.worldbody.first_body()
             holder.add_frame().attach_body(first, prefix, "")
             for jn in arm:
@@ -155,6 +158,7 @@ def build(bodies, maps, infos, roots, cache, source: str, models) -> tuple[Robot
         parts.append(part)
     for gm in spec.geoms:  # compile_scene sets the collision bits; mass is irrelevant to planning
         gm.contype, gm.conaffinity = 1, 1
+    link_rule.record(spec, groups)  # links of two robots are always checked, as in Kautham
     try:
         spec.compile()
         mjcf = spec.to_xml()

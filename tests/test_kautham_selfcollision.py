@@ -1,0 +1,196 @@
+"""Robot self-collision by Kautham's link rule (collision/link_rule.py) on tiny synthetic URDFs.
+
+Kautham checks links i < j (URDF file order) when j >= i + 2 and link j does not hang from link i.
+"""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from mjxplan.collision import link_rule
+from mjxplan.collision.checker import Checker
+from mjxplan.collision.compile import build_spec, compile_scene
+from mjxplan.formats import models
+from mjxplan.scene import Scene
+from mjxplan.spaces import Space
+
+
+def _box(size, xyz=(0, 0, 0), tag="collision"):
+    return (f'<{tag}><origin xyz="{xyz[0]} {xyz[1]} {xyz[2]}"/>'
+            f'<geometry><box size="{size[0]} {size[1]} {size[2]}"/></geometry></{tag}>')
+
+
+def _link(name, *cols):
+    return f'<link name="{name}">{"".join(cols)}</link>'
+
+
+def _joint(name, parent, child, kind="revolute", xyz=(0, 0, 0), axis="0 0 1"):
+    lim = '<limit lower="-3" upper="3" effort="1" velocity="1"/>' if kind != "fixed" else ""
+    return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+            f'<origin xyz="{xyz[0]} {xyz[1]} {xyz[2]}"/><axis xyz="{axis}"/>{lim}</joint>')
+
+
+def _write(tmp_path, name, parts):
+    p = tmp_path / f"{name}.urdf"
+    p.write_text(f'<robot name="{name}">{"".join(parts)}</robot>')
+    return p
+
+
+def _scene(path, joints=None):
+    robot = models.robot_from_urdf(path, joints=joints, self_collision=True)
+    n = len(robot.joints)
+    return Scene(path.stem, robot, (), Space("Rn", (-3.0,) * n, (3.0,) * n), (-2, -2, -2), (2, 2, 2))
+
+
+def _valid_at_zero(path, joints=None) -> bool:
+    c = Checker(_scene(path, joints), backend="cpu")
+    return bool(c.valid_one(np.zeros(len(c.space.low))))
+
+
+SMALL = (0.1, 0.1, 0.1)
+FAR = (1.0, 1.0, 1.0)
+
+
+def _fingers(spacer_between: bool):
+    """Two fingers on one hub, overlapping at q = 0; a spacer link between them in file order or not."""
+    links = [_link("base"), _link("hub", _box(SMALL, FAR)),
+             _link("f1", _box((0.1, 0.1, 0.1), (0.3, 0, 0)))]
+    spacer = [_link("spacer", _box(SMALL, (-1, -1, 1)))]
+    links += (spacer if spacer_between else []) + [_link("f2", _box((0.1, 0.1, 0.1), (0.35, 0, 0)))]
+    links += [] if spacer_between else spacer
+    joints = [_joint("j0", "base", "hub"), _joint("j1", "hub", "f1"), _joint("j2", "hub", "f2"),
+              _joint("j3", "hub", "spacer")]
+    return links + joints
+
+
+def test_siblings_adjacent_in_file_order_are_skipped_separated_are_checked(tmp_path):
+    adjacent = _write(tmp_path, "adjacent", _fingers(spacer_between=False))
+    separated = _write(tmp_path, "separated", _fingers(spacer_between=True))
+    assert _valid_at_zero(adjacent)  # f1, f2 consecutive: Kautham skips them (MuJoCo alone would not)
+    assert not _valid_at_zero(separated)  # f1 (2) and f2 (4): checked
+
+
+def test_parent_child_overlap_is_skipped(tmp_path):
+    # base (0) and l1 (2) overlap; l1 hangs from the base: skipped. The base is welded to the world,
+    # where MuJoCo's filterparent does not apply: without the rule MuJoCo would check them.
+    parts = [_link("base", _box((0.4, 0.4, 0.4))), _link("x", _box(SMALL, FAR)),
+             _link("l1", _box((0.3, 0.3, 0.3))), _link("l2", _box(SMALL, (-1, 1, 1))),
+             _joint("jx", "base", "x"), _joint("j1", "base", "l1"), _joint("j2", "l1", "l2")]
+    assert _valid_at_zero(_write(tmp_path, "pc", parts))
+    # the same overlap between links that are not parent and child is checked
+    other = parts[:4] + [_joint("jx", "base", "x"), _joint("j1", "x", "l1"),
+                         _joint("j2", "l1", "l2")]
+    assert not _valid_at_zero(_write(tmp_path, "not_pc", other))
+
+
+def test_fixed_chain_ends_are_checked(tmp_path):
+    # A -fixed- B -fixed- C: all welded to the world, MuJoCo alone never checks them; Kautham checks A-C
+    parts = [_link("A", _box((0.2, 0.2, 0.2))), _link("B", _box(SMALL, FAR)),
+             _link("C", _box((0.2, 0.2, 0.2), (0.1, 0, 0))),
+             _link("D", _box(SMALL, (-1, 1, 1))), _link("E", _box(SMALL, (-1, 1, -1))),
+             _joint("ab", "A", "B", "fixed"), _joint("bc", "B", "C", "fixed"), _joint("cd", "C", "D"),
+             _joint("de", "D", "E")]
+    assert not _valid_at_zero(_write(tmp_path, "chain", parts))
+    apart = [p.replace('<origin xyz="0.1 0 0"/><geometry><box size="0.2 0.2 0.2"/>',
+                       '<origin xyz="0 0 -1"/><geometry><box size="0.2 0.2 0.2"/>') for p in parts]
+    assert _valid_at_zero(_write(tmp_path, "chain_apart", apart))
+
+
+def test_collision_checking_preferred_over_collision(tmp_path):
+    big = (0.5, 0.5, 0.5)
+
+    def urdf(name, f2_cols):
+        links = [_link("base"), _link("hub", _box(SMALL, FAR)), _link("f1", _box(SMALL, (0.3, 0, 0))),
+                 _link("spacer", _box(SMALL, (-1, -1, 1))), _link("f2", *f2_cols)]
+        return _write(tmp_path, name, links + [_joint("j0", "base", "hub"), _joint("j1", "hub", "f1"),
+                                               _joint("j2", "hub", "f2"), _joint("j3", "hub", "spacer")])
+
+    # <collision> overlaps f1, <collision_checking> does not: Kautham collides the latter
+    kept = urdf("kept", [_box(big, (0.3, 0, 0)), _box(SMALL, (0, 1, -1), "collision_checking")])
+    assert _valid_at_zero(kept)
+    sizes = sorted(float(max(g.size)) for g in models.load_model(kept).geoms)
+    assert 0.25 not in sizes  # the big <collision> box is gone
+    hit = urdf("hit", [_box(SMALL, (0, 1, -1)), _box(big, (0.3, 0, 0), "collision_checking")])
+    assert not _valid_at_zero(hit)
+    plain = urdf("plain", [_box(big, (0.3, 0, 0))])
+    assert not _valid_at_zero(plain)
+
+
+def test_batch_of_copies_agrees_with_single_checks(tmp_path):
+    path = _write(tmp_path, "separated", _fingers(spacer_between=True))
+    scene = _scene(path)
+    c = Checker(scene, backend="cpu", copies=8)
+    rng = np.random.default_rng(0)
+    q = rng.uniform(-3, 3, size=(64, len(scene.space.low)))
+    q[:8] = 0.0  # in self-collision (f1, f2 overlap)
+    batch = c.valid(q)
+    single = np.array([c.valid_one(x) for x in q])
+    assert np.array_equal(batch, single)
+    assert batch.any() and not batch.all()
+
+
+def test_rule_in_the_compiled_model_matches_mujoco_welds(tmp_path):
+    """The excludes / explicit pairs assume MuJoCo's weld groups; check them against the compiled model."""
+    path = _write(tmp_path, "chain", [_link("A", _box(SMALL)), _link("B", _box(SMALL, FAR)),
+                                      _link("C", _box(SMALL, (0, 0, 1))), _link("D", _box(SMALL, (0, 1, 1))),
+                                      _link("E", _box(SMALL, (1, 1, 0))),
+                                      _joint("ab", "A", "B", "fixed"), _joint("bc", "B", "C"),
+                                      _joint("cd", "C", "D", "fixed"), _joint("de", "D", "E")])
+    scene = _scene(path)
+    c = compile_scene(scene, copies=3)
+    m = c.model
+    order = ["A", "B", "C", "D", "E"]
+    parent = {"B": "A", "C": "B", "D": "C", "E": "D"}
+    for k in range(3):
+        ids = {n: m.body(f"r{k}_{n}").id for n in order}
+        for i, a in enumerate(order):
+            for b in order[i + 1:]:
+                want = link_rule.kautham_checks(order, parent, a, b)
+                assert _mujoco_checks(m, ids[a], ids[b]) == want, (k, a, b)
+    # no pair or exclude joins two copies
+    copy_of = c.geom_copy
+    assert all(copy_of[g1] == copy_of[g2] for g1, g2 in zip(m.pair_geom1, m.pair_geom2))
+
+
+def _mujoco_checks(m, b1, b2) -> bool:
+    """Would mj_collision test bodies b1, b2 (by explicit pair, or through its filters)?"""
+    g1 = set(range(m.body_geomadr[b1], m.body_geomadr[b1] + m.body_geomnum[b1]))
+    g2 = set(range(m.body_geomadr[b2], m.body_geomadr[b2] + m.body_geomnum[b2]))
+    if any({a, b} <= (g1 | g2) and (a in g1) != (b in g1) for a, b in zip(m.pair_geom1, m.pair_geom2)):
+        return True
+    sig = (min(b1, b2) << 16) + max(b1, b2)
+    if sig in set(m.exclude_signature):
+        return False
+    w1, w2 = m.body_weldid[b1], m.body_weldid[b2]
+    p1, p2 = m.body_weldid[m.body_parentid[w1]], m.body_weldid[m.body_parentid[w2]]
+    return not (w1 == w2 or (w1 and w2 and (w1 == p2 or w2 == p1)))
+
+
+def test_mjcf_robots_and_generated_scenes_keep_mujoco_filters(tmp_path):
+    """No record, no change: a robot given as MJCF gets neither excludes nor explicit pairs."""
+    path = _write(tmp_path, "adjacent", _fingers(spacer_between=False))
+    robot = models.robot_from_urdf(path, self_collision=True)
+    assert link_rule.LINKS_TEXT in robot.mjcf
+    spec = mujoco.MjSpec.from_string(robot.mjcf)
+    link_rule.take(spec)
+    from dataclasses import replace
+
+    scene = replace(_scene(path), robot=replace(robot, mjcf=spec.to_xml()))
+    m = build_spec(scene, 2).compile()
+    assert m.npair == 0 and m.nexclude == 0
+
+
+@pytest.mark.slow
+def test_mjx_checker_agrees_with_cpu(tmp_path):
+    from mjxplan.collision.mjx_checker import BatchChecker
+
+    path = _write(tmp_path, "separated", _fingers(spacer_between=True))
+    scene = _scene(path)
+    rng = np.random.default_rng(1)
+    q = rng.uniform(-3, 3, size=(64, len(scene.space.low)))
+    q[:8] = 0.0
+    cpu = Checker(scene, backend="cpu").valid(q)
+    mjx = BatchChecker([scene]).valid(np.zeros(len(q), dtype=np.int32), q)
+    assert np.array_equal(cpu, np.asarray(mjx))
+    assert cpu.any() and not cpu.all()
