@@ -182,15 +182,23 @@ def test_mjcf_robots_and_generated_scenes_keep_mujoco_filters(tmp_path):
 
 
 @pytest.mark.slow
-def test_mjx_checker_agrees_with_cpu(tmp_path):
+@pytest.mark.parametrize("case", ["adjacent", "separated", "chain"])
+def test_mjx_checker_agrees_with_cpu(tmp_path, case):
+    """MJX honours the excludes (adjacent) and the explicit pairs (chain: A-C always overlap)."""
     from mjxplan.collision.mjx_checker import BatchChecker
 
-    path = _write(tmp_path, "separated", _fingers(spacer_between=True))
-    scene = _scene(path)
+    if case == "chain":
+        parts = [_link("A", _box((0.2, 0.2, 0.2))), _link("B", _box(SMALL, FAR)),
+                 _link("C", _box((0.2, 0.2, 0.2), (0.1, 0, 0))), _link("D", _box(SMALL, (-1, 1, 1))),
+                 _joint("ab", "A", "B", "fixed"), _joint("bc", "B", "C", "fixed"), _joint("cd", "C", "D"),
+                 _link("E", _box(SMALL, (-1, 1, -1))), _joint("de", "D", "E")]
+    else:
+        parts = _fingers(spacer_between=case == "separated")
+    scene = _scene(_write(tmp_path, case, parts))
     rng = np.random.default_rng(1)
     q = rng.uniform(-3, 3, size=(64, len(scene.space.low)))
     q[:8] = 0.0
     cpu = Checker(scene, backend="cpu").valid(q)
     mjx = BatchChecker([scene]).valid(np.zeros(len(q), dtype=np.int32), q)
     assert np.array_equal(cpu, np.asarray(mjx))
-    assert cpu.any() and not cpu.all()
+    assert bool(cpu[0]) == (case == "adjacent")
