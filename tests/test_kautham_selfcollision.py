@@ -181,6 +181,64 @@ def test_mjcf_robots_and_generated_scenes_keep_mujoco_filters(tmp_path):
     assert m.npair == 0 and m.nexclude == 0
 
 
+def _compound(robots):
+    """Robots side by side in one articulated robot, as kautham.multi_robot assembles them."""
+    from mjxplan.scene import Robot
+
+    spec = mujoco.MjSpec()
+    top = spec.worldbody.add_body(name="robots")
+    groups, joints = [], []
+    for name, r, pos in robots:
+        child = mujoco.MjSpec.from_string(r.mjcf)
+        groups += link_rule.take(child, name + "_")
+        top.add_body(name=name + "mount", pos=list(pos)).add_frame().attach_body(child.worldbody.first_body(),
+                                                                                  name + "_", "")
+        joints += [name + "_" + j for j in r.joints]
+    link_rule.record(spec, groups)
+    robot = Robot("pair", mjcf=spec.to_xml(), joints=tuple(joints), self_collision=True)
+    n = len(joints)
+    return Scene("pair", robot, (), Space("Rn", (-3.0,) * n, (3.0,) * n), (-2, -2, -2), (2, 2, 2))
+
+
+def test_two_robots_always_checked_rule_within_each(tmp_path):
+    # each robot alone is valid at 0 (its fingers are consecutive); 0.15 apart only their bases
+    # overlap: both are welded to the world, which MuJoCo alone never checks; Kautham does
+    path = _write(tmp_path, "adjacent", _fingers(spacer_between=False))
+    base = [_link("base", _box((0.2, 0.2, 0.2)))]
+    arm = _write(tmp_path, "arm", base + _fingers(spacer_between=False)[1:])
+    a = models.robot_from_urdf(arm, self_collision=True)
+    far = _compound([("a", a, (0, 0, 0)), ("b", a, (0, 0, 3))])
+    bases = _compound([("a", a, (0, 0, 0)), ("b", a, (0, 0, 0.15))])
+    for sc, want in ((far, True), (bases, False)):
+        c = Checker(sc, backend="cpu", copies=4)
+        q = np.zeros((6, len(sc.space.low)))
+        assert bool(c.valid_one(q[0])) == want
+        assert np.array_equal(c.valid(q), np.full(6, want))  # copies still never collide with each other
+    # the rule within each robot still holds: separated fingers collide in the compound too
+    s = models.robot_from_urdf(_write(tmp_path, "separated", _fingers(spacer_between=True)), self_collision=True)
+    mixed = _compound([("a", models.robot_from_urdf(path, self_collision=True), (0, 0, 0)), ("b", s, (0, 0, 5))])
+    assert not Checker(mixed, backend="cpu").valid_one(np.zeros(len(mixed.space.low)))
+
+
+def test_kautham_two_robot_demo_checks_robot_robot():
+    """The real path (kautham.multi_robot): two minicubes on one point collide with each other."""
+    from pathlib import Path
+
+    from mjxplan.collision.why import collisions
+    from mjxplan.kautham.service import open_problem
+
+    f = (Path(__file__).resolve().parents[2] / "shared" / "kautham-more" / "demos" / "OMPL_geo_demos"
+         / "coupledminicubes" / "OMPL_RRTStar_2minicubes-cluttered2D_xy.xml")
+    if not f.is_file():
+        pytest.skip("shared Kautham demos not present")
+    scene = open_problem(f)._scene
+    c = Checker(scene, backend="cpu")
+    q = np.asarray(scene.query.start, dtype=float)
+    assert c.valid_one(q)
+    q[2:4] = q[0:2]
+    assert collisions(c, q) == ["link minicubeRed_mount with link minicube_mount"]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("case", ["adjacent", "separated", "chain"])
 def test_mjx_checker_agrees_with_cpu(tmp_path, case):

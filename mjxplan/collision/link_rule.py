@@ -83,11 +83,12 @@ def apply(spec: mujoco.MjSpec, top, groups: list[list[str]], prefix: str) -> tup
 
     Bodies outside every group (a rigid robot's holder) count as robots of their own.
     Returns (excludes added, explicit geom pairs added)."""
-    bodies = [b for b in [top, *top.find_all(mujoco.mjtObj.mjOBJ_BODY)]
-              if any(g.contype or g.conaffinity for g in b.geoms)]
-    for n, b in enumerate(bodies):
+    every = [top, *top.find_all(mujoco.mjtObj.mjOBJ_BODY)]
+    for n, b in enumerate(every):  # pairs, excludes and weld groups go by name
         if not b.name:
             b.name = f"{prefix}_body{n}"
+    bodies = [b for b in every if any(g.contype or g.conaffinity for g in b.geoms)]
+    for b in bodies:
         for m, g in enumerate(b.geoms):
             if not g.name:
                 g.name = f"{b.name}_geom{m}"
