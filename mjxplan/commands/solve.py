@@ -74,7 +74,7 @@ def run(args) -> int:
 
         q = getattr(problem, "_query", None) or (None, None)  # the query the planner was given
         print(f"mjxplan solve: no solution within {problem.config.time_limit:g} s "
-              f"({problem.config.planner}, status {r.status}{invalid_query_reason(problem.checker, *q, r.status)})",
+              f"({getattr(getattr(problem, 'control_config', None), 'planner', None) or problem.config.planner}, status {r.status}{invalid_query_reason(problem.checker, *q, r.status)})",
               file=sys.stderr)
         return 1
     path = r.path

@@ -95,12 +95,12 @@ class PhysicsPropagator(Propagator):
 
     # -- states ------------------------------------------------------------------------
     def config(self, x):
-        return np.asarray(x)[..., :3]
+        return np.asarray(x)[..., :self.world.robot_dims]
 
     def state_from_config(self, q, extra=None):
-        q = np.asarray(q, dtype=float)
+        q, n = np.asarray(q, dtype=float), self.world.robot_dims
         x = np.broadcast_to(self.world.x_init, q.shape[:-1] + (self.state_dim,)).copy()
-        x[..., :3] = q[..., :3]
+        x[..., :n] = q[..., :n]
         return x
 
     def pose_bounds(self):
@@ -133,10 +133,14 @@ class PhysicsPropagator(Propagator):
         idx = np.flatnonzero(ok)
         if idx.size:
             self.checks += idx.size
-            q = x[idx, :3]
+            q = self.checked_config(x[idx])
             c = self.world.checker
             ok[idx] = [c.valid_one(v) for v in q] if len(q) <= 4 else c.valid(q)
         return ok
+
+    def checked_config(self, x):
+        """The robot configuration the static-obstacle checker sees for states x[K, n]."""
+        return x[:, :self.world.robot_dims]
 
     def start_ok(self, x) -> bool:
         return not self.world.penetrating(np.asarray(x, dtype=float))
@@ -364,8 +368,8 @@ def _build_core(world: PhysicsWorld, static, substeps: int):
     mx = mjx.put_model(world.model)
     d0 = mjx.make_data(mx)
     nq, S = world.nq, substeps
-    sp = world.scene.space
-    lo, hi = jnp.asarray(sp.low[:2]), jnp.asarray(sp.high[:2])
+    lo, hi = (jnp.asarray(b) for b in world.object_bounds())
+    nr = world.robot_dims
     obj_adr = [world.object_qpos_adr(o.name) for o in world.objects]
 
     def objects_ok(qpos):
@@ -386,7 +390,7 @@ def _build_core(world: PhysicsWorld, static, substeps: int):
 
             d, qs = jax.lax.scan(body, d, None, length=S)
             xn = jnp.concatenate([d.qpos, d.qvel])
-            robot_ok = static_fn(fields, jnp.full(S, env, dtype=jnp.int32), qs[:, :3])
+            robot_ok = static_fn(fields, jnp.full(S, env, dtype=jnp.int32), qs[:, :nr])
             return xn, jnp.all(robot_ok) & jnp.all(objects_ok(qs)) & jnp.all(jnp.isfinite(xn))
 
         def body(carry, inp):

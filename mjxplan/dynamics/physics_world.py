@@ -24,16 +24,23 @@ PENETRATION = 1e-3  # deeper initial contacts than this are an error
 
 
 class PhysicsWorld:
-    """A scene compiled for physics: the MjModel, state layout and validity pieces."""
+    """A scene compiled for physics: the MjModel, state layout and validity pieces.
+
+    The robot is an SE2 base here; `dynamics.chain.ChainWorld` overrides the robot hooks
+    (`_check_robot`, `_control_box`, `_add_robot`, `ctrl`, `robot_bodies`) for a fixed-base chain.
+    """
+
+    DRIVES = ("unicycle", "holonomic")
+    robot_dims = 3  # leading qpos entries that are the robot's configuration (x, y, yaw)
 
     def __init__(self, scene: Scene, margin: float = 0.0, *, drive: str = "unicycle", timestep: float = 0.01,
                  speed: float = 1.0, turn: float = 1.0, forward_only: bool = False, control_low=(), control_high=(),
                  kv: float = 200.0, kv_turn: float = 50.0, force: float = 400.0, torque: float = 100.0,
                  robot_mass: float = 10.0, solver_iterations: int = 20, penetration_tolerance: float = PENETRATION):
-        if scene.robot.mobile != "SE2" or scene.robot.mjcf is not None or not scene.robot.geoms:
-            raise UserError(f"physics scene {scene.name!r}: the robot must be an SE2 mobile base made of geoms")
-        if drive not in ("unicycle", "holonomic"):
-            raise UserError(f"physics scene {scene.name!r}: drive must be 'unicycle' or 'holonomic', got {drive!r}")
+        self._check_robot(scene)
+        if drive not in self.DRIVES:
+            raise UserError(f"physics scene {scene.name!r}: drive must be {' or '.join(map(repr, self.DRIVES))}, "
+                            f"got {drive!r}")
         for name, v in (("timestep", timestep), ("speed", speed), ("turn", turn), ("kv", kv), ("kv_turn", kv_turn),
                         ("force", force), ("torque", torque), ("robot_mass", robot_mass)):
             if not (math.isfinite(v) and v > 0):
@@ -43,12 +50,7 @@ class PhysicsWorld:
         for o in self.objects:
             if not (o.mass > 0 and o.friction >= 0):
                 raise UserError(f"physics scene {scene.name!r}: object {o.name!r} needs mass > 0 and friction >= 0")
-        if drive == "unicycle":
-            self.control_names = ("v", "omega")
-            lo, hi = (0.0 if forward_only else -speed, -turn), (speed, turn)
-        else:
-            self.control_names = ("vx", "vy", "omega")
-            lo, hi = (-speed, -speed, -turn), (speed, speed, turn)
+        self.control_names, lo, hi = self._control_box(speed, turn, forward_only)
         lo = control_low if len(control_low) else lo
         hi = control_high if len(control_high) else hi
         self.low, self.high = check_bounds(lo, hi, f"physics scene {scene.name!r}: control bounds")
@@ -80,17 +82,7 @@ class PhysicsWorld:
         spec.option.iterations = int(iterations)
         spec.option.ls_iterations = int(iterations)
         spec.compiler.degree = False
-        J = mujoco.mjtJoint
-        # robot first, so its qpos/qvel lead the state
-        carrier = spec.worldbody.add_body(name="robot", pos=[0.0, 0.0, sc.robot.base_pos[2]])
-        for a, axis in (("x", [1, 0, 0]), ("y", [0, 1, 0])):
-            carrier.add_joint(name="robot_" + a, type=J.mjJNT_SLIDE, axis=axis, armature=0.01)
-        carrier.add_joint(name="robot_yaw", type=J.mjJNT_HINGE, axis=[0, 0, 1], armature=0.01)
-        base = carrier.add_body(name="robot_base", quat=list(sc.robot.base_quat))
-        for i, g in enumerate(sc.robot.geoms):
-            geom = _add_geom(spec, base, g, ROBOT, OBJECT, self.margin, name=f"robot_g{i}")
-            geom.mass = robot_mass / len(sc.robot.geoms)
-        carrier.add_site(name="robot_site")
+        self._add_robot(spec, kv, kv_turn, force, torque, robot_mass)  # first: its qpos/qvel lead the state
         for o in self.objects:
             body = spec.worldbody.add_body(name=f"obj_{o.name}", pos=list(o.pos), quat=list(o.quat))
             body.add_freejoint(name=f"obj_{o.name}_free")
@@ -111,24 +103,45 @@ class PhysicsWorld:
         half = np.maximum(1.0, 0.75 * (hi[:2] - lo[:2]))
         spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[*(0.5 * (lo[:2] + hi[:2])), 0.0],
                                 size=[half[0], half[1], 0.1], contype=FLOOR, conaffinity=OBJECT)
-        T = mujoco.mjtTrn
-        if self.drive == "unicycle":
-            acts = (("fwd", T.mjTRN_SITE, "robot_site", [1, 0, 0, 0, 0, 0], kv, force),
-                    ("lat", T.mjTRN_SITE, "robot_site", [0, 1, 0, 0, 0, 0], kv, force),
-                    ("turn", T.mjTRN_JOINT, "robot_yaw", [1, 0, 0, 0, 0, 0], kv_turn, torque))
-        else:
-            acts = (("vx", T.mjTRN_JOINT, "robot_x", [1, 0, 0, 0, 0, 0], kv, force),
-                    ("vy", T.mjTRN_JOINT, "robot_y", [1, 0, 0, 0, 0, 0], kv, force),
-                    ("turn", T.mjTRN_JOINT, "robot_yaw", [1, 0, 0, 0, 0, 0], kv_turn, torque))
-        for name, trn, target, gear, gain, limit in acts:
-            a = spec.add_actuator(name=name, trntype=trn, target=target, gear=gear)
-            a.set_to_velocity(kv=gain)
-            a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-            a.forcerange = [-limit, limit]
         try:
             return spec.compile()
         except ValueError as e:
             raise UserError(f"physics scene {sc.name!r} does not compile: {e}") from None
+
+    # -- the robot (SE2 base; overridden by dynamics.chain.ChainWorld) -------------------------
+    def _check_robot(self, scene: Scene) -> None:
+        if scene.robot.mobile != "SE2" or scene.robot.mjcf is not None or not scene.robot.geoms:
+            raise UserError(f"physics scene {scene.name!r}: the robot must be an SE2 mobile base made of geoms")
+
+    def _control_box(self, speed, turn, forward_only):
+        if self.drive == "unicycle":
+            return ("v", "omega"), (0.0 if forward_only else -speed, -turn), (speed, turn)
+        return ("vx", "vy", "omega"), (-speed, -speed, -turn), (speed, speed, turn)
+
+    def _add_robot(self, spec, kv, kv_turn, force, torque, robot_mass) -> None:
+        sc, J = self.scene, mujoco.mjtJoint
+        carrier = spec.worldbody.add_body(name="robot", pos=[0.0, 0.0, sc.robot.base_pos[2]])
+        for a, axis in (("x", [1, 0, 0]), ("y", [0, 1, 0])):
+            carrier.add_joint(name="robot_" + a, type=J.mjJNT_SLIDE, axis=axis, armature=0.01)
+        carrier.add_joint(name="robot_yaw", type=J.mjJNT_HINGE, axis=[0, 0, 1], armature=0.01)
+        base = carrier.add_body(name="robot_base", quat=list(sc.robot.base_quat))
+        for i, g in enumerate(sc.robot.geoms):
+            geom = _add_geom(spec, base, g, ROBOT, OBJECT, self.margin, name=f"robot_g{i}")
+            geom.mass = robot_mass / len(sc.robot.geoms)
+        carrier.add_site(name="robot_site")
+        T = mujoco.mjtTrn
+        if self.drive == "unicycle":
+            acts = (("fwd", T.mjTRN_SITE, "robot_site", kv, force), ("lat", T.mjTRN_SITE, "robot_site", kv, force),
+                    ("turn", T.mjTRN_JOINT, "robot_yaw", kv_turn, torque))
+        else:
+            acts = (("vx", T.mjTRN_JOINT, "robot_x", kv, force), ("vy", T.mjTRN_JOINT, "robot_y", kv, force),
+                    ("turn", T.mjTRN_JOINT, "robot_yaw", kv_turn, torque))
+        for name, trn, target, gain, limit in acts:
+            gear = [0, 1, 0, 0, 0, 0] if name == "lat" else [1, 0, 0, 0, 0, 0]
+            add_velocity_servo(spec, name, trn, target, gear, gain, limit)
+
+    def robot_bodies(self) -> set:
+        return {self.model.body("robot").id, self.model.body("robot_base").id}
 
     def ctrl(self, u: np.ndarray) -> np.ndarray:
         """Planning controls [..., m] -> actuator controls [..., nu] (lateral servo at 0)."""
@@ -151,11 +164,12 @@ class PhysicsWorld:
         return np.array([a, a + 1])
 
     def initial_state(self, robot_config=None) -> np.ndarray:
-        """Objects at their scene poses at rest, the robot at `robot_config` (x, y, yaw)."""
+        """Objects at their scene poses at rest, the robot at `robot_config` (x, y, yaw; a chain: its joints)."""
         x = np.zeros(self.state_dim)
         x[: self.nq] = self.model.qpos0
         if robot_config is not None:
-            x[:3] = np.asarray(robot_config, dtype=float)[:3]
+            n = self.robot_dims
+            x[:n] = np.asarray(robot_config, dtype=float)[:n]
         return x
 
     def object_positions(self, x: np.ndarray) -> np.ndarray:
@@ -163,11 +177,15 @@ class PhysicsWorld:
         adr = [self.object_qpos_adr(o.name) for o in self.objects]
         return np.stack([x[..., a:a + 3] for a in adr], axis=-2) if adr else np.zeros(x.shape[:-1] + (0, 3))
 
+    def object_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Where objects' x, y must stay: the SE2 space's x, y bounds (a chain: the scene's bounds)."""
+        return np.asarray(self.scene.space.low[:2]), np.asarray(self.scene.space.high[:2])
+
     def objects_ok(self, x: np.ndarray) -> np.ndarray:
         if not self.objects:
             return np.ones(x.shape[:-1], dtype=bool)
         p = self.object_positions(x)
-        lo, hi = np.asarray(self.scene.space.low[:2]), np.asarray(self.scene.space.high[:2])
+        lo, hi = self.object_bounds()
         with np.errstate(invalid="ignore"):
             ok = np.all((p[..., :2] >= lo) & (p[..., :2] <= hi), axis=-1) & (p[..., 2] > -0.05)
         return np.all(ok, axis=-1)
@@ -177,7 +195,7 @@ class PhysicsWorld:
         d.qpos[:] = self.x_init[: self.nq]
         mujoco.mj_forward(m, d)
         obj_body = {m.body(f"obj_{o.name}").id: o.name for o in self.objects}
-        robot = {m.body("robot").id, m.body("robot_base").id}
+        robot = self.robot_bodies()
         for c in d.contact[: d.ncon]:
             bodies = [int(m.geom_bodyid[g]) for g in c.geom]
             if robot & set(bodies):
@@ -195,8 +213,17 @@ class PhysicsWorld:
         m, d = self.model, mujoco.MjData(self.model)
         d.qpos[:] = x[: self.nq]
         mujoco.mj_forward(m, d)
-        robot = np.isin(m.geom_bodyid, [m.body("robot").id, m.body("robot_base").id])
+        robot = np.isin(m.geom_bodyid, sorted(self.robot_bodies()))
         for c in d.contact[: d.ncon]:
             if robot[c.geom].any() and c.dist < -self.penetration_tolerance:
                 return True
         return False
+
+
+def add_velocity_servo(spec, name, trntype, target, gear, gain, limit):
+    """A force-limited velocity servo (MuJoCo's velocity actuator), as the robots' drives."""
+    a = spec.add_actuator(name=name, trntype=trntype, target=target, gear=gear)
+    a.set_to_velocity(kv=gain)
+    a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    a.forcerange = [-limit, limit]
+    return a

@@ -186,10 +186,9 @@ def make_propagator(scene: Scene, cfg: ControlExpertConfig, checker: Checker | N
     """The propagator of `cfg.model` in `scene` (analytic or physics)."""
     settings = settings_from_config(cfg)
     if cfg.model == "physics":
-        from ..dynamics.physics import PhysicsPropagator, PhysicsWorld
+        from ..dynamics.chain import make_physics_propagator  # an SE2 base, or a fixed-base chain
 
-        world = PhysicsWorld(scene, margin=cfg.margin, **physics_params(cfg))
-        return PhysicsPropagator(world, settings, backend=cfg.backend)
+        return make_physics_propagator(scene, settings, cfg.backend, cfg.margin, **physics_params(cfg))
     from ..dynamics.kinematic import Propagator
 
     model = model_from_config(cfg)
@@ -268,10 +267,13 @@ class ControlExpert:
 
     def goal_kind(self) -> str:
         kind = self.config.goal or self.scene.meta.get("physics", {}).get("goal", "") or "robot"
-        if kind != "robot" and not kind.startswith("object:"):
-            raise UserError(f"control expert: goal must be 'robot' or 'object:NAME', got {kind!r}")
-        if kind.startswith("object:") and self.config.model != "physics":
-            raise UserError(f"control expert: object goals need the physics model, not {self.config.model!r}")
+        if kind != "robot" and not kind.startswith(("object:", "link:")):
+            raise UserError(f"control expert: goal must be 'robot', 'object:NAME' or 'link:NAME[,NAME]', got {kind!r}")
+        if kind.startswith(("object:", "link:")) and self.config.model != "physics":
+            raise UserError(f"control expert: {kind.split(':')[0]} goals need the physics model, "
+                            f"not {self.config.model!r}")
+        if kind.startswith("link:") and not hasattr(self.prop, "link_goal"):
+            raise UserError("control expert: link goals need a jointed robot (dynamics.chain)")
         return kind
 
     def make_goal(self, goal):
@@ -280,6 +282,9 @@ class ControlExpert:
         if kind == "robot":
             gs = g if len(g) == self.prop.state_dim and len(g) != self.scene.space.dim else self.prop.state_from_config(g)
             return PoseGoal(self.prop, gs, self.tolerance)
+        if kind.startswith("link:"):  # a chain's links near their places at the goal configuration (dynamics.chain)
+            tol = float(self.config.params.get("goal_threshold", self.tolerance))  # absolute, as Kautham's
+            return self.prop.link_goal(kind.split(":", 1)[1].split(","), g, tol)
         return ObjectGoal(self.prop, kind.split(":", 1)[1], g[:2], self.tolerance)
 
     def start_state(self, start) -> np.ndarray:

@@ -7,7 +7,7 @@ import numpy as np
 from ..scene import Scene
 
 class OmplControlSetup:
-    """An OMPL control SimpleSetup over a propagator (pose SE2 [+ R^k for extra entries])."""
+    """An OMPL control SimpleSetup over a propagator (pose SE2 [+ R^k for extra entries]; a chain: R^n)."""
 
     def __init__(self, prop, scene: Scene, cfg):
         from ompl import base as ob
@@ -15,14 +15,21 @@ class OmplControlSetup:
 
         self.prop, self.cfg = prop, cfg
         n, m = prop.state_dim, prop.control_dim
-        se2 = ob.SE2StateSpace()
-        b = ob.RealVectorBounds(2)
-        lo, hi = prop.pose_bounds()
-        for i in range(2):
-            b.setLow(i, float(lo[i]))
-            b.setHigh(i, float(hi[i]))
-        se2.setBounds(b)
-        self.extra = n - 3
+        self.vector = bool(getattr(prop, "ompl_vector", False))
+        self.extra = 0 if self.vector else n - 3
+        if self.vector:  # a chain (dynamics.chain): the whole state as one real vector
+            self.space = _vector_space(prop)
+            self._proj = _PropagatorProjection(self.space, prop)
+            self.space.registerDefaultProjection(self._proj)
+        else:
+            se2 = ob.SE2StateSpace()
+            b = ob.RealVectorBounds(2)
+            lo, hi = prop.pose_bounds()
+            for i in range(2):
+                b.setLow(i, float(lo[i]))
+                b.setHigh(i, float(hi[i]))
+            se2.setBounds(b)
+            self.space = se2
         if self.extra:
             rv = ob.RealVectorStateSpace(self.extra)
             eb = ob.RealVectorBounds(self.extra)
@@ -34,8 +41,6 @@ class OmplControlSetup:
             self.space = ob.CompoundStateSpace([se2, rv], [1.0, float(cfg.params.get("extra_weight", 0.1))])
             self._proj = _XYProjection(self.space, prop, cfg)
             self.space.registerDefaultProjection(self._proj)
-        else:
-            self.space = se2
         cspace = oc.RealVectorControlSpace(self.space, m)
         cb = ob.RealVectorBounds(m)
         for i in range(m):
@@ -52,12 +57,18 @@ class OmplControlSetup:
 
     # state conversion (pose first, then extra entries)
     def to_array(self, s) -> np.ndarray:
+        if self.vector:
+            return np.array([s[i] for i in range(self.prop.state_dim)])
         if self.extra:
             p, e = s[0], s[1]
             return np.array([p.getX(), p.getY(), p.getYaw()] + [e[i] for i in range(self.extra)])
         return np.array([s.getX(), s.getY(), s.getYaw()])
 
     def from_array(self, x, s) -> None:
+        if self.vector:
+            for i in range(self.prop.state_dim):
+                s[i] = float(x[i])
+            return
         p = s[0] if self.extra else s
         p.setX(float(x[0]))
         p.setY(float(x[1]))
@@ -160,6 +171,44 @@ def _XYProjection(space, prop, cfg):
             out[1] = s[0].getY()
 
     return XYProjection(space)
+
+
+def _vector_space(prop):
+    from ompl import base as ob
+
+    lo, hi = prop.state_bounds()
+    space = ob.RealVectorStateSpace(len(lo))
+    b = ob.RealVectorBounds(len(lo))
+    for i in range(len(lo)):
+        b.setLow(i, float(lo[i]))
+        b.setHigh(i, float(max(hi[i], lo[i] + 1e-9)))
+    space.setBounds(b)
+    return space
+
+
+def _PropagatorProjection(space, prop):
+    from ompl import base as ob
+
+    class Projection(ob.ProjectionEvaluator):
+        """The propagator's own 2-D projection (a chain: its tip's x, y) for KPIECE1 and EST."""
+
+        def __init__(self, sp):
+            super().__init__(sp)
+            cell = prop.projection_cell()
+            self.setCellSizes(0, cell)
+            self.setCellSizes(1, cell)
+
+        def getDimension(self):
+            return 2
+
+        def defaultCellSizes(self):
+            pass
+
+        def project(self, s, out):
+            p = prop.project(np.array([s[i] for i in range(prop.world.robot_dims)]))
+            out[0], out[1] = float(p[0]), float(p[1])
+
+    return Projection(space)
 
 
 def _grid_decomposition(setup: OmplControlSetup, cells: int):

@@ -121,11 +121,13 @@ SUBSTITUTES: dict[str, tuple[str, str]] = {
 }
 # Kautham planners without a counterpart: named in the error message.
 KAUTHAM_UNSUPPORTED = ("omplcRRT", "omplcRRTf16", "omplODERRTPlanner", "omplODEKPIECEPlanner",
-                       "KPIECECarPlanner", "KPIECEChainPlanner", "KnowledgeOrientedKPIECE2DPlanner")
+                       "KPIECECarPlanner", "KnowledgeOrientedKPIECE2DPlanner")
 _ODE_PLANNERS = ("KPIECECarPlanner", "KPIECEChainPlanner", "KnowledgeOrientedKPIECE2DPlanner", "omplODERRTPlanner",
                  "omplODEKPIECEPlanner")
-# Kautham's ODE planners that run on the MuJoCo physics expert (kautham.ode_planners), as (control planner, drive)
-ODE_ON_PHYSICS = {"KPIECECarPlanner": ("KPIECE1", "unicycle"), "KnowledgeOrientedKPIECE2DPlanner": ("KPIECE1", "holonomic")}
+# Kautham's ODE planners that run on the MuJoCo physics expert (kautham.ode_planners), as (control planner, drive);
+# "joints": a fixed-base chain's joint velocity servos (kautham.ode_chain, dynamics.chain)
+ODE_ON_PHYSICS = {"KPIECECarPlanner": ("KPIECE1", "unicycle"), "KnowledgeOrientedKPIECE2DPlanner": ("KPIECE1", "holonomic"),
+                  "KPIECEChainPlanner": ("KPIECE1", "joints")}
 _WARNED: set = set()
 
 # OMPL's declared parameter names (Planner::declareParam in each planner's source) for
@@ -241,8 +243,7 @@ def resolve_planner(name: str) -> str:
             raise UserError(f"planner {name!r} is one of Kautham's ODE physics planners: it runs on the MuJoCo "
                             "physics expert (mjxplan solve / solve_problem), not as a geometric planner")
         raise UserError(f"planner {name!r} is one of Kautham's ODE physics planners; mapping it onto mjxplan's "
-                        "MuJoCo physics expert is not supported (planar rigid robots only: "
-                        f"{', '.join(ODE_ON_PHYSICS)})")
+                        f"MuJoCo physics expert is not supported (supported: {', '.join(ODE_ON_PHYSICS)})")
     hint = " (a Kautham planner this OMPL wheel lacks)" if name in KAUTHAM_UNSUPPORTED else ""
     raise UserError(f"unknown planner {name!r}{hint}; valid: {', '.join(PLANNERS)}; "
                     f"Kautham names: {', '.join(KAUTHAM_ALIASES)}")

@@ -74,11 +74,15 @@ def catalog() -> list[dict]:
     from .ode_planners import ODE_PLANNERS
 
     for k, (planner, drive) in ODE_PLANNERS.items():
-        rows.append({"kautham": k, "runs": f"physics {planner} (MuJoCo, kautham.ode_planners)", "note": "",
+        chain = drive == "joints"
+        rows.append({"kautham": k, "runs": f"physics {planner} (MuJoCo, kautham.{'ode_chain' if chain else 'ode_planners'})",
+                     "note": ("a fixed-base chain: joint velocity servos, goal on the final link's x, y" if chain
+                              else f"a planar robot, {drive} drive"),
                      "honours": ["_Max Planning Time", "Control Dimensions", "Min Control Steps", "Max Control Steps",
-                                 "PropagationStepSize", "Max Speed", "Goal Bias"],
-                     "ignores": ["Error Reduction Parameter", "Constraint Force Mixing", "Max Contacts",
-                                 "_Speed Factor"]})
+                                 "PropagationStepSize", "Max Speed"] + (["only final link position?"] if chain else []),
+                     "ignores": ["Goal Bias (the wheel's KPIECE1 keeps OMPL's 0.05)", "Error Reduction Parameter",
+                                 "Constraint Force Mixing", "Max Contacts", "_Speed Factor"]
+                     + ([] if chain else ["only final link position?"])})
     return rows
 
 

@@ -138,13 +138,9 @@ def apply_kautham_parameter(config: ExpertConfig, raw: str, value, strict: bool 
 # Kautham planners whose robot model has no counterpart here: the reason, said in one line.
 # omplcRRTf16/omplcSSTf16 (src/planner/omplc/omplcRRTf16planner.cpp): an F16 plane, x' = R(q) (u0, 0, 0)
 # and body rotation rates u0 tan(u_i) / Length about x, y, z, on a full SE3 state.
-# KPIECEChainPlanner (omplOpenDE, PlanarChainEnvironment): a fixed-base chain of revolute joints whose hinge
-# velocity servos are driven by 2 controls, the goal region on the last link's position.
 _F16 = ("Kautham's F16 plane model (an SE3 pose steered by speed and roll/pitch/yaw angles) has no counterpart: "
         "mjxplan's kinodynamic models are planar (unicycle, diffdrive, car, car2)")
-_CHAIN = ("Kautham's ODE planar chain (a fixed-base arm whose 2 joint servos are the controls, the goal on its last "
-          "link's position) has no counterpart: mjxplan's physics expert drives a planar mobile base (SE2 state)")
-UNSUPPORTED_MODELS = {"omplcRRTf16": _F16, "omplcSSTf16": _F16, "KPIECEChainPlanner": _CHAIN}
+UNSUPPORTED_MODELS = {"omplcRRTf16": _F16, "omplcSSTf16": _F16}
 
 
 def kautham_defaults(planner: str, base: ExpertConfig | None = None) -> ExpertConfig:

@@ -493,8 +493,13 @@ class Problem:
         if r is None or not r.solved:
             raise UserError("no path: solve() found none")
         s = self.space
+        ccfg = getattr(self, "control_config", None)  # kinodynamic and ODE physics problems
+        extra = {} if getattr(r, "controls", None) is None else {
+            "controls": np.asarray(r.controls).tolist(), "durations": np.asarray(r.durations).tolist(),
+            "waypoint_controls": self.get_path(controls=True).tolist()}  # the waypoints in Kautham's controls
         return {"problem": self.source, "scene": self._scene.name,
-                "planner": getattr(self, "grid_planner", None) or self.config.planner,
+                "planner": getattr(self, "grid_planner", None) or getattr(ccfg, "planner", None) or self.config.planner,
+                **extra,
                 "space": s.to_dict(), "dof_names": list(s.names), "names": list(s.names),
                 "waypoints": r.path.tolist(),
                 "cost": r.cost, "planning_time": r.plan_time, "time": r.time, "status": r.status,

@@ -82,7 +82,7 @@ def _solve_ode(p: "Problem", meta: dict, planner, time_limit) -> "Problem":
     from .ode_planners import ode_config, physics_scene
 
     ccfg = ode_config({**meta, "name": planner or meta.get("name")}, time_limit)
-    scene, start, goal = physics_scene(p.scene)
+    scene, start, goal = physics_scene(p.scene, ccfg)
     p._planner_error = None
     p._scene = scene
     p._query = (start, goal)
