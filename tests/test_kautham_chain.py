@@ -201,3 +201,91 @@ def test_chain_planner_on_a_planar_robot_is_one_line_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "fixed-base jointed robot" in err
     assert not out.exists()
+
+
+# -- Kautham's demo (demos/OMPL_ode_demos/Chain/k-PMPChain.xml), rebuilt from its numbers -------------------
+def _demo_urdf() -> str:
+    """PlanerChain1.urdf's geometry, joints and masses (inertias: Kautham's 1 kg m^2 placeholders)."""
+    inertia = '<inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/>'
+    links = [("base_link", '<box size="0.05 0.04 0.05"/>', "0 0 0", "0 0 0", 20),
+             ("link1", '<cylinder length="0.2" radius="0.02"/>', "0 0 0.09", "0 0 0", 0.1),
+             ("link2", '<cylinder length="0.2" radius="0.02"/>', "0 0 0.09", "0 0 0", 0.1),
+             ("gripper", '<box size="0.015 0.06 0.015"/>', "0 0 0", "0 0 1.57", 0.005),
+             ("finger1", '<box size="0.01 0.01 0.032"/>', "0 0 0", "0 0 0", 0.01),
+             ("finger2", '<box size="0.01 0.01 0.032"/>', "0 0 0", "0 0 0", 0.01)]
+    joints = [("joint1", "base_link", "link1", "0 0 0.02", 1.55), ("joint2", "link1", "link2", "0 0 0.2", 2.10),
+              ("joint3", "link2", "gripper", "0 0 0.2", 0.01), ("joint4", "gripper", "finger1", ".025 0 0.022", 0.0005),
+              ("joint5", "gripper", "finger2", "-0.023 0 0.022", 0.0005)]
+    out = ['<?xml version="1.0"?>\n<robot name="Chain">']
+    for name, geom, xyz, rpy, mass in links:
+        out.append(f'<link name="{name}"><collision><origin rpy="{rpy}" xyz="{xyz}"/><geometry>{geom}</geometry>'
+                   f'</collision><inertial><mass value="{mass}"/>{inertia}</inertial></link>')
+    for name, parent, child, xyz, lim in joints:
+        out.append(f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
+                   f'<origin xyz="{xyz}"/><axis xyz="0 1 0"/><limit effort="300" velocity="0.1" lower="{-lim}" '
+                   f'upper="{lim}"/><dynamics damping="50" friction="1"/></joint>')
+    return "\n".join(out) + "\n</robot>\n"
+
+
+def write_demo(root: Path) -> Path:
+    models = root / "demos" / "models"
+    (models / "robots" / "OpenDERobots").mkdir(parents=True)
+    (models / "obstacles").mkdir()
+    (models / "robots" / "OpenDERobots" / "PlanerChain1.urdf").write_text(_demo_urdf())
+    obstacles = [("box1", 0.2, "0.007 0.007 0.015", "-2.3 -3.2 0.7", "0 0 1 0.3"),
+                 ("box2", 0.4, "0.007 0.007 0.015", "-1.1 -3.1 0.7", "1 0 0 0"),
+                 ("box3", 0.4, "0.007 0.007 0.015", "1.3 -4.1 0.7", "0 0 1 0"),
+                 ("redCube1", 0.5, "0.5 0.5 0.47", "2.0 -4.0 0.5", "1 0 0 0"),
+                 ("redCube2", 0.5, "0.5 0.5 0.47", "-2.0 -4.0 0.5", "1 0 0 0"),
+                 ("redCube3", 0.5, "0.5 0.5 0.5", "-1.5 -0.5 0.5", "1 0 0 0")]
+    xml = []
+    for name, mass, size, pos, rot in obstacles:
+        (models / "obstacles" / f"{name}.urdf").write_text(
+            f'<?xml version="1.0"?>\n<robot name="{name.lower()}"><link name="base"><inertial><mass value="{mass}"/>'
+            '<inertia ixx="0.000683333" ixy="0" ixz="0" iyy="0.000683333" iyz="0" izz="0.000683333"/></inertial>'
+            f'<collision><geometry><box size="{size}"/></geometry></collision></link></robot>\n')
+        x, y, z = pos.split()
+        wx, wy, wz, th = rot.split()
+        xml.append(f'<Obstacle obstacle="obstacles/{name}.urdf" scale="1"><Home X="{x}" Y="{y}" Z="{z}" WX="{wx}" '
+                   f'WY="{wy}" WZ="{wz}" TH="{th}"/></Obstacle>')
+    prob = root / "demos" / "OMPL_ode_demos" / "Chain"
+    (prob / "controls").mkdir(parents=True)
+    dofs = ("link1", "link2", "gripper")
+    (prob / "controls" / "chain.cntr").write_text(
+        '<?xml version="1.0"?>\n<ControlSet><Offset>' + "".join(f'<DOF name="Chain/{d}" value="0.5"/>' for d in dofs)
+        + "</Offset>" + "".join(f'<Control name="{d}" eigValue="1"><DOF name="Chain/{d}" value="1"/></Control>'
+                                for d in dofs) + "</ControlSet>\n")
+    params = {"_Max Planning Time": 90, "_Speed Factor": 4, "Constraint Force Mixing": 0.3000000119,
+              "Control Dimensions": 2, "Error Reduction Parameter": 0.5, "Goal Bias": 0.05, "Max Contacts": 3,
+              "Max Control Steps": 30, "Max Speed": 10, "Min Control Steps": 1, "PropagationStepSize": 0.02,
+              "only final link position?": 1}
+    ps = "".join(f'<Parameter name="{k}">{v}</Parameter>' for k, v in params.items())
+    (prob / "k-PMPChain.xml").write_text(f"""<?xml version="1.0"?>
+<Problem name="k-PMPChain">
+<Robot robot="robots/OpenDERobots/PlanerChain1.urdf" scale="11">
+<Limits name="X" min="-5.0" max="5.0"/><Limits name="Y" min="-5.0" max="5.0"/><Limits name="Z" min="-0.0" max="5.0"/>
+<Home X="0.0" Y="0.0" Z="0.5" WX="1.0" WY="0.0" WZ="0.0" TH="1.5707963268"/>
+</Robot>
+{"".join(xml)}
+<Controls robot="controls/chain.cntr"/>
+<Planner><Parameters><Name>KPIECEChainPlanner</Name>{ps}</Parameters>
+<Queries><Query><Init>0.5 0.5 0.5</Init><Goal>0.513 0.194 0.134</Goal></Query></Queries></Planner>
+</Problem>
+""")
+    return prob / "k-PMPChain.xml"
+
+
+@pytest.mark.slow
+def test_kautham_chain_demo_solves_within_its_90_s(tmp_path):
+    from mjxplan.experts.control import verify_paths
+    from mjxplan.kautham.solve import solve_problem
+
+    p = solve_problem(write_demo(tmp_path), seed=0)
+    r, cfg = p.result, p.control_config
+    assert (cfg.time_limit, cfg.speed, cfg.propagation_step, cfg.max_duration) == (90.0, 10.0, 0.02, 30)
+    assert r.solved and r.time < 90.0
+    world = p._expert.prop.world
+    assert len(world.objects) == 6 and world.model.nu == 2  # every obstacle pushable, joints 1 and 2 driven
+    goal_tip = world.link_xy(np.array(p._query[1]), ["gripper"])[0]
+    assert np.linalg.norm(world.link_xy(r.states[-1], ["gripper"])[0] - goal_tip) < 0.05
+    assert verify_paths(p.scene, r.path[None], r.controls[None], r.durations[None], config=cfg, states=r.states[None])[0]
