@@ -289,3 +289,30 @@ def test_kautham_chain_demo_solves_within_its_90_s(tmp_path):
     goal_tip = world.link_xy(np.array(p._query[1]), ["gripper"])[0]
     assert np.linalg.norm(world.link_xy(r.states[-1], ["gripper"])[0] - goal_tip) < 0.05
     assert verify_paths(p.scene, r.path[None], r.controls[None], r.durations[None], config=cfg, states=r.states[None])[0]
+
+
+def test_joint_servos_track_their_commanded_speed(tmp_path):
+    """From rest, a driven joint reaches its commanded speed within a few steps and never runs far past it
+    (a servo gain far above the link's inertia / timestep would make it overshoot several times over: with
+    the SE2 base's fixed kv=200 this test fails)."""
+    from mjxplan.experts.control import make_propagator
+    from mjxplan.kautham.ode_planners import ode_config, physics_scene
+    from mjxplan.kautham.service import open_problem
+
+    p = open_problem(write_problem(tmp_path))
+    cfg = ode_config(p.scene.meta["planner"])
+    scene, start, _ = physics_scene(p.scene, cfg)
+    prop = make_propagator(scene, cfg)
+    w = prop.world
+    x, u = prop.state_from_config(start), np.array([[2.0, -1.0]])
+    speeds, moved = [], []
+    for _ in range(15):
+        nxt, ok = prop.step(x[None], u)
+        assert ok[0]
+        moved.append(np.abs(nxt[0, :2] - x[:2]))
+        x = nxt[0]
+        speeds.append(x[w.nq:w.nq + 2])
+    speeds, moved = np.array(speeds), np.array(moved)
+    np.testing.assert_allclose(speeds[-1], [2.0, -1.0], rtol=0.1)
+    # no step moves the joint much faster than commanded (joint 2 also feels joint 1's acceleration)
+    assert np.all(moved[:, 0] <= 1.5 * 2.0 * 0.02) and np.all(moved[:, 1] <= 2.5 * 1.0 * 0.02)

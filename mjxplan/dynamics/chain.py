@@ -11,7 +11,7 @@ the controls (rad/s or m/s, within +-speed); the other planned joints are
 passive (their own damping and limits). Objects, static obstacles, the floor,
 validity and the state layout are the physics world's: x = (qpos, qvel), the
 robot's planned joints first (its configuration), then each object's free
-joint, then the velocities. The robot collides with objects only; against
+joint, then the velocities. Servo gains follow each joint's inertia (`_servo_gains`). The robot collides with objects only; against
 static obstacles it is checked geometrically (the static scene's checker on
 its joint configuration, clipped to the joint limits: MuJoCo's soft limits let
 a joint pressed against its stop overshoot by a hair).
@@ -32,6 +32,7 @@ from .physics import PhysicsPropagator
 from .physics_world import OBJECT, ROBOT, PhysicsWorld, add_velocity_servo
 
 PREFIX = "robot_"
+MOUNT = PREFIX + "_mount"  # the body welded at the base pose that carries the model (no link's name clashes)
 
 
 class ChainWorld(PhysicsWorld):
@@ -39,7 +40,10 @@ class ChainWorld(PhysicsWorld):
 
     DRIVES = ("joints",)
 
-    def __init__(self, scene: Scene, margin: float = 0.0, *, drive: str = "joints", force: float = 100.0, **kw):
+    SERVO_STEPS = 2.0  # servo time constant, in physics timesteps, when kv is not given
+
+    def __init__(self, scene: Scene, margin: float = 0.0, *, drive: str = "joints", force: float = 100.0,
+                 kv: float | None = None, **kw):
         self._check_robot(scene)
         meta = scene.meta.get("physics", {})
         self.robot_dims = len(scene.robot.joints)
@@ -49,7 +53,7 @@ class ChainWorld(PhysicsWorld):
                             f"{self.robot_dims} ({', '.join(scene.robot.joints)})")
         self.driven = tuple(scene.robot.joints[:driven])
         self.link_masses = {str(k): float(v) for k, v in (meta.get("link_masses") or {}).items()}
-        super().__init__(scene, margin, drive=drive, force=force, **kw)
+        super().__init__(scene, margin, drive=drive, force=force, kv=kv or 1.0, **kw)
         m = self.model
         robot_joints = [m.joint(j).name for j in range(m.njnt) if m.joint(j).name.startswith(PREFIX)]
         want = [PREFIX + j for j in scene.robot.joints]
@@ -57,10 +61,28 @@ class ChainWorld(PhysicsWorld):
             raise UserError(f"physics scene {scene.name!r}: the chain's model joints ({', '.join(robot_joints)}) are "
                             f"not its planned joints ({', '.join(scene.robot.joints)}) in order")
         self.link_ids = {m.body(b).name[len(PREFIX):]: b for b in range(m.nbody)
-                         if m.body(b).name.startswith(PREFIX) and m.body(b).name != PREFIX + "base"}
+                         if m.body(b).name.startswith(PREFIX) and m.body(b).name != MOUNT}
         self._fk = mujoco.MjData(m)
+        self._servo_gains(kv)
         sp = scene.space
         self.clip_low, self.clip_high = np.asarray(sp.low, dtype=float), np.asarray(sp.high, dtype=float)
+
+    def _servo_gains(self, kv: float | None) -> None:
+        """Each servo's gain: `kv`, or the joint's inertia at the start over SERVO_STEPS timesteps.
+
+        A gain far above inertia / timestep (a light gripper link) makes implicitfast's treatment of a
+        force-limited servo overshoot (the joint moving several times its commanded speed); one far
+        below makes the servo sluggish. The chain's inertias span orders of magnitude, so one fixed
+        gain does not fit every joint."""
+        m, d = self.model, mujoco.MjData(self.model)
+        d.qpos[:] = self.x_init[: self.nq]
+        mujoco.mj_forward(m, d)
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        for i in range(m.nu):
+            dof = m.jnt_dofadr[m.actuator_trnid[i, 0]]
+            gain = float(kv) if kv else float(M[dof, dof]) / (self.SERVO_STEPS * self.timestep)
+            m.actuator_gainprm[i, 0], m.actuator_biasprm[i, 2] = gain, -gain
 
     # -- robot hooks ----------------------------------------------------------------------
     def _check_robot(self, scene: Scene) -> None:
@@ -87,13 +109,15 @@ class ChainWorld(PhysicsWorld):
             for g in geoms:
                 g.contype, g.conaffinity, g.margin, g.gap = ROBOT, OBJECT, 0.0, 0.0
                 g.mass = max(mass, 1e-6) / len(geoms)
+            if not geoms:  # a frame-only link: a small explicit inertia, so a joint on it stays simulable
+                b.explicitinertial, b.mass, b.inertia = True, max(mass, 1e-6), [1e-6] * 3
         for j in child.joints:
             if j.name in self.driven:  # the servo is the joint's motion (Kautham's ODE hinges have no damping)
                 j.damping, j.frictionloss, j.armature = np.zeros_like(np.asarray(j.damping)), 0.0, 0.01
         top = child.worldbody.first_body()
         if top is None:
             raise UserError(f"robot {r.name!r}: its model has no body")
-        base = spec.worldbody.add_body(name=PREFIX + "base", pos=list(r.base_pos), quat=list(r.base_quat))
+        base = spec.worldbody.add_body(name=MOUNT, pos=list(r.base_pos), quat=list(r.base_quat))
         base.add_frame().attach_body(top, PREFIX, "")
         for j in self.driven:
             add_velocity_servo(spec, f"drive_{j}", mujoco.mjtTrn.mjTRN_JOINT, PREFIX + j, [1, 0, 0, 0, 0, 0], kv, force)

@@ -26,6 +26,7 @@ its final link's position) is kautham.ode_chain on dynamics.chain.
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -37,6 +38,8 @@ log = logging.getLogger("mjxplan")
 
 ODE_PLANNERS = ODE_ON_PHYSICS
 STATIC_WORDS = ("wall", "floor", "ground", "table", "kitchen", "shelf")
+_HONOURED = ("max planning time", "control dimensions", "min control steps", "max control steps",
+             "propagationstepsize", "max speed", "goal bias")
 _IGNORED = ("error reduction parameter", "constraint force mixing", "max contacts", "speed factor",
             "only final link position?")
 
@@ -148,9 +151,13 @@ def ode_config(planner_meta: dict, time_limit=None):
             raise UserError(f"Kautham planner {name!r}: Control Dimensions {dims}: the physics expert drives 2 "
                             "(unicycle) or 3 (holonomic) controls")
         params = {"drive": "unicycle" if dims == 2 else "holonomic"}
-    ignored = [k for k in p if k in _IGNORED and not (drive == "joints" and k == "only final link position?")]
+    honoured = set(_HONOURED) | ({"only final link position?"} if drive == "joints" else set())
+    ignored = [k for k in p if k in _IGNORED and k not in honoured]
     if ignored:
         log.info("Kautham planner %s: ODE settings without a MuJoCo counterpart ignored: %s", name, ", ".join(ignored))
+    unknown = [k for k in p if k not in honoured and k not in _IGNORED]
+    if unknown:
+        log.info("Kautham planner %s: parameters it does not have, ignored: %s", name, ", ".join(unknown))
     for key in ("min control steps", "max control steps"):
         if key in p and (num(key, 1) != int(num(key, 1)) or num(key, 1) < 1):
             raise UserError(f"Kautham planner {name!r}: {key!r} = {p[key]!r} must be a whole number of steps, "
@@ -159,7 +166,7 @@ def ode_config(planner_meta: dict, time_limit=None):
     if hi < lo:
         raise UserError(f"Kautham planner {name!r}: Max Control Steps {hi} is below Min Control Steps {lo}")
     for key in ("propagationstepsize", "max speed", "max planning time"):
-        if key in p and not num(key, 1.0) > 0:
+        if key in p and not (math.isfinite(num(key, 1.0)) and num(key, 1.0) > 0):
             raise UserError(f"Kautham planner {name!r}: parameter {key!r} = {p[key]!r} must be positive")
     bias = num("goal bias", 0.05)
     if not 0 <= bias <= 1:
