@@ -148,15 +148,21 @@ def _make_ompl_goal(setup: OmplControlSetup, goal, rng):
 
 
 def _XYProjection(space, prop, cfg):
+    """Projection of a compound state onto the robot's x, y (KPIECE1, EST)."""
+    lo, hi = prop.pose_bounds()
+
+    def xy(s, out):
+        out[0], out[1] = s[0].getX(), s[0].getY()
+
+    return _projection_2d(space, float(np.max(np.subtract(hi, lo))) / 20.0, xy)
+
+
+def _projection_2d(space, cell: float, project):
     from ompl import base as ob
 
-    class XYProjection(ob.ProjectionEvaluator):
-        """Projection of a compound state onto the robot's x, y (KPIECE1, EST)."""
-
+    class Projection(ob.ProjectionEvaluator):
         def __init__(self, sp):
             super().__init__(sp)
-            lo, hi = prop.pose_bounds()
-            cell = float(np.max(np.subtract(hi, lo))) / 20.0
             self.setCellSizes(0, cell)
             self.setCellSizes(1, cell)
 
@@ -167,10 +173,9 @@ def _XYProjection(space, prop, cfg):
             pass
 
         def project(self, s, out):
-            out[0] = s[0].getX()
-            out[1] = s[0].getY()
+            project(s, out)
 
-    return XYProjection(space)
+    return Projection(space)
 
 
 def _vector_space(prop):
@@ -187,28 +192,14 @@ def _vector_space(prop):
 
 
 def _PropagatorProjection(space, prop):
-    from ompl import base as ob
+    """The propagator's own 2-D projection (a chain: its tip's x, y) for KPIECE1 and EST."""
+    n = prop.world.robot_dims
 
-    class Projection(ob.ProjectionEvaluator):
-        """The propagator's own 2-D projection (a chain: its tip's x, y) for KPIECE1 and EST."""
+    def own(s, out):
+        p = prop.project(np.array([s[i] for i in range(n)]))
+        out[0], out[1] = float(p[0]), float(p[1])
 
-        def __init__(self, sp):
-            super().__init__(sp)
-            cell = prop.projection_cell()
-            self.setCellSizes(0, cell)
-            self.setCellSizes(1, cell)
-
-        def getDimension(self):
-            return 2
-
-        def defaultCellSizes(self):
-            pass
-
-        def project(self, s, out):
-            p = prop.project(np.array([s[i] for i in range(prop.world.robot_dims)]))
-            out[0], out[1] = float(p[0]), float(p[1])
-
-    return Projection(space)
+    return _projection_2d(space, prop.projection_cell(), own)
 
 
 def _grid_decomposition(setup: OmplControlSetup, cells: int):
