@@ -7,7 +7,7 @@ import numpy as np
 from ..scene import Scene
 
 class OmplControlSetup:
-    """An OMPL control SimpleSetup over a propagator (pose SE2 [+ R^k for extra entries])."""
+    """An OMPL control SimpleSetup over a propagator (pose SE2 [+ R^k for extra entries]; a chain: R^n)."""
 
     def __init__(self, prop, scene: Scene, cfg):
         from ompl import base as ob
@@ -15,14 +15,21 @@ class OmplControlSetup:
 
         self.prop, self.cfg = prop, cfg
         n, m = prop.state_dim, prop.control_dim
-        se2 = ob.SE2StateSpace()
-        b = ob.RealVectorBounds(2)
-        lo, hi = prop.pose_bounds()
-        for i in range(2):
-            b.setLow(i, float(lo[i]))
-            b.setHigh(i, float(hi[i]))
-        se2.setBounds(b)
-        self.extra = n - 3
+        self.vector = bool(getattr(prop, "ompl_vector", False))
+        self.extra = 0 if self.vector else n - 3
+        if self.vector:  # a chain (dynamics.chain): the whole state as one real vector
+            self.space = _vector_space(prop)
+            self._proj = _PropagatorProjection(self.space, prop)
+            self.space.registerDefaultProjection(self._proj)
+        else:
+            se2 = ob.SE2StateSpace()
+            b = ob.RealVectorBounds(2)
+            lo, hi = prop.pose_bounds()
+            for i in range(2):
+                b.setLow(i, float(lo[i]))
+                b.setHigh(i, float(hi[i]))
+            se2.setBounds(b)
+            self.space = se2
         if self.extra:
             rv = ob.RealVectorStateSpace(self.extra)
             eb = ob.RealVectorBounds(self.extra)
@@ -34,8 +41,6 @@ class OmplControlSetup:
             self.space = ob.CompoundStateSpace([se2, rv], [1.0, float(cfg.params.get("extra_weight", 0.1))])
             self._proj = _XYProjection(self.space, prop, cfg)
             self.space.registerDefaultProjection(self._proj)
-        else:
-            self.space = se2
         cspace = oc.RealVectorControlSpace(self.space, m)
         cb = ob.RealVectorBounds(m)
         for i in range(m):
@@ -52,12 +57,18 @@ class OmplControlSetup:
 
     # state conversion (pose first, then extra entries)
     def to_array(self, s) -> np.ndarray:
+        if self.vector:
+            return np.array([s[i] for i in range(self.prop.state_dim)])
         if self.extra:
             p, e = s[0], s[1]
             return np.array([p.getX(), p.getY(), p.getYaw()] + [e[i] for i in range(self.extra)])
         return np.array([s.getX(), s.getY(), s.getYaw()])
 
     def from_array(self, x, s) -> None:
+        if self.vector:
+            for i in range(self.prop.state_dim):
+                s[i] = float(x[i])
+            return
         p = s[0] if self.extra else s
         p.setX(float(x[0]))
         p.setY(float(x[1]))
@@ -137,15 +148,21 @@ def _make_ompl_goal(setup: OmplControlSetup, goal, rng):
 
 
 def _XYProjection(space, prop, cfg):
+    """Projection of a compound state onto the robot's x, y (KPIECE1, EST)."""
+    lo, hi = prop.pose_bounds()
+
+    def xy(s, out):
+        out[0], out[1] = s[0].getX(), s[0].getY()
+
+    return _projection_2d(space, float(np.max(np.subtract(hi, lo))) / 20.0, xy)
+
+
+def _projection_2d(space, cell: float, project):
     from ompl import base as ob
 
-    class XYProjection(ob.ProjectionEvaluator):
-        """Projection of a compound state onto the robot's x, y (KPIECE1, EST)."""
-
+    class Projection(ob.ProjectionEvaluator):
         def __init__(self, sp):
             super().__init__(sp)
-            lo, hi = prop.pose_bounds()
-            cell = float(np.max(np.subtract(hi, lo))) / 20.0
             self.setCellSizes(0, cell)
             self.setCellSizes(1, cell)
 
@@ -156,10 +173,33 @@ def _XYProjection(space, prop, cfg):
             pass
 
         def project(self, s, out):
-            out[0] = s[0].getX()
-            out[1] = s[0].getY()
+            project(s, out)
 
-    return XYProjection(space)
+    return Projection(space)
+
+
+def _vector_space(prop):
+    from ompl import base as ob
+
+    lo, hi = prop.state_bounds()
+    space = ob.RealVectorStateSpace(len(lo))
+    b = ob.RealVectorBounds(len(lo))
+    for i in range(len(lo)):
+        b.setLow(i, float(lo[i]))
+        b.setHigh(i, float(max(hi[i], lo[i] + 1e-9)))
+    space.setBounds(b)
+    return space
+
+
+def _PropagatorProjection(space, prop):
+    """The propagator's own 2-D projection (a chain: its tip's x, y) for KPIECE1 and EST."""
+    n = prop.world.robot_dims
+
+    def own(s, out):
+        p = prop.project(np.array([s[i] for i in range(n)]))
+        out[0], out[1] = float(p[0]), float(p[1])
+
+    return _projection_2d(space, prop.projection_cell(), own)
 
 
 def _grid_decomposition(setup: OmplControlSetup, cells: int):
