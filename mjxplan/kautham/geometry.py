@@ -10,6 +10,7 @@ from ..errors import UserError
 from ..formats import inventor
 from ..formats.inventor import quat_to_mat
 from ..scene import Geom, Scene
+from ..spaces import quat_xyzw_to_wxyz
 
 from .controls import robot_pose
 
@@ -47,7 +48,7 @@ def robot_points(scene: Scene, q) -> np.ndarray:
     r = scene.robot
     if r.mjcf is None:
         pos, quat_xyzw = robot_pose(scene, q)
-        quat = np.array([quat_xyzw[3], *quat_xyzw[:3]])
+        quat = quat_xyzw_to_wxyz(np.asarray(quat_xyzw, dtype=float))
         return np.concatenate([_posed(_geom_points(g), pos, quat) for g in r.geoms])
     import mujoco
 

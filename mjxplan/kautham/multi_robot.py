@@ -39,7 +39,7 @@ import numpy as np
 from ..errors import UserError
 from ..rotations import qconj, qmul
 from ..scene import Robot
-from ..spaces import Space
+from ..spaces import Space, quat_xyzw_to_wxyz
 from . import compound_export, se3_base
 from .controls import Mapping
 from .reading import _compiled, _fixed_joint_values
@@ -303,7 +303,7 @@ def conf_to_config(k: dict, c) -> np.ndarray:
         if part["base"] is not None:
             pos, xyzw = c[i:i + 3], c[i + 3:i + 7]
             q += [float(pos["xyz".index(a)]) for a in _slides(part)]
-            quat = np.array([xyzw[3], *xyzw[:3]]) / np.linalg.norm(xyzw)
+            quat = quat_xyzw_to_wxyz(xyzw) / np.linalg.norm(xyzw)
             if part["base"] == "SE2":
                 q.append(_yaw_of(quat, part))
             elif part["base"] == "SE3":
