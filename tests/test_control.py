@@ -163,7 +163,7 @@ def test_kautham_parameters_map():
                                                                                  "DualDriveRadius": 0.1}})
     assert dd.model == "diffdrive" and dd.params["wheel_speed"] == 4.0
     with pytest.raises(UserError, match="valid: omplcRRTcar"):
-        control_config_from_kautham({"name": "omplcRRTf16", "parameters": {}})
+        control_config_from_kautham({"name": "omplcRRT", "parameters": {}})
     with pytest.raises(UserError, match="MinDuration"):
         control_config_from_kautham({"name": "omplcRRTcar", "parameters": {"MinDuration": 2.5}})
 

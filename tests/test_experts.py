@@ -134,7 +134,7 @@ def test_unknown_planner_lists_the_valid_ones(se2):
     with pytest.raises(UserError, match="unknown planner 'RRTsharp'.*RRTConnect.*BITstar"):
         make_expert(se2[1], ExpertConfig(planner="RRTsharp"))
     with pytest.raises(UserError, match="Kautham planner this OMPL wheel lacks"):
-        resolve_planner("omplcRRTf16")
+        resolve_planner("omplcRRT")
 
 
 def test_unknown_or_ill_typed_parameter(se2):

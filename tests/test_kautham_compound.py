@@ -200,7 +200,7 @@ def test_census_classifies_planners_and_skips_non_problems(tmp_path):
     d = tmp_path / "demos"
     d.mkdir()
     (d / "a.xml").write_text('<Problem><Robot robot="r.urdf"/><Robot robot="s.urdf"/><Planner><Parameters>'
-                             '<Name>omplcRRTf16</Name><Parameter name="_Max Planning Time">5</Parameter>'
+                             '<Name>omplcRRT</Name><Parameter name="_Max Planning Time">5</Parameter>'
                              '<Parameter name="Range">0.1</Parameter></Parameters></Planner></Problem>')
     (d / "b.xml").write_text('<Problem><Robot robot="r.urdf"/><Planner><Parameters><Name>omplRRTConnect</Name>'
                              '<Parameter name="Max Planning Time">2</Parameter></Parameters></Planner></Problem>')
@@ -208,10 +208,10 @@ def test_census_classifies_planners_and_skips_non_problems(tmp_path):
     rows = [census.census_row(p, census.supported_planners(), load=False) for p in census.xml_files([d])]
     by = {Path(r["file"]).name: r for r in rows}
     assert by["a.xml"]["robots"] == 2 and by["a.xml"]["time"] == 5 and by["a.xml"]["params"] == {"Range": 0.1}
-    assert by["a.xml"]["class"] == "planner omplcRRTf16 not supported"
+    assert by["a.xml"]["class"] == "planner omplcRRT not supported"
     assert by["b.xml"]["class"] == "supported" and by["b.xml"]["time"] == 2
     assert by["c.xml"]["class"].startswith("not a problem")
-    assert dict(census.tally(rows)) == {"planner omplcRRTf16 not supported": 1, "supported": 1}
+    assert dict(census.tally(rows)) == {"planner omplcRRT not supported": 1, "supported": 1}
     assert "| a.xml | 2 |" in census.format_rows(rows, markdown=True).replace(str(d) + "/", "")
 
 

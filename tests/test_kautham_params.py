@@ -185,8 +185,6 @@ SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 
 @pytest.mark.skipif(not SHARED.is_dir(), reason="../shared is absent")
 @pytest.mark.parametrize("rel, name, words", [
-    ("kautham/demos/OMPL_ctrl_demos/Table_Rooms_SE2/OMPL_cRRTcar_table_rooms_SE2_easy.xml", "omplcRRTf16",
-     "F16 plane model"),
     ("kautham-more/demos/OMPL_ode_demos/Car/k-PMPCar.xml", "KPIECEChainPlanner", "planar chain"),
 ])
 def test_planners_without_our_robot_model_exit_2_with_the_reason(tmp_path, capsys, rel, name, words):

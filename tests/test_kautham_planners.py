@@ -56,7 +56,7 @@ def test_substituted_planners_warn_and_run(caplog):
     assert any("omplRRTStarPMD" in r.message and "PMD" in r.message for r in caplog.records)
     assert resolve_planner("omplLazyRRT") == "LazyRRT"  # ours (experts/own), no longer a substitute
     with pytest.raises(UserError, match="Kautham planner this OMPL wheel lacks"):
-        resolve_planner("omplcRRTf16")
+        resolve_planner("omplcRRT")
 
 
 @pytest.mark.skipif(not MORE.is_dir(), reason="../shared/kautham-more is absent")

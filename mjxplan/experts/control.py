@@ -23,7 +23,8 @@ Planners (`control_planner_names()`):
     planner-by-name factory). `SST` here is mjxplan's own implementation.
     Kautham's `omplcSSTcar` maps onto it.
 
-Models: unicycle, diffdrive, car, car2 (dynamics.py) and physics (physics.py:
+Models: unicycle, diffdrive, car, car2 (dynamics/kinematic.py), f16 (dynamics/plane.py:
+Kautham's plane on a full SE3 state; RRTB, RRTK, SST) and physics (physics.py:
 MuJoCo stepping with movable objects). `goal_bias` applies to RRT, RRTK and
 SST (the wheel exposes no setter for KPIECE1/EST, which keep OMPL's 0.05).
 """
@@ -52,7 +53,7 @@ CONTROL_PLANNERS = {"RRT": "ompl", "KPIECE1": "ompl", "EST": "ompl", "SyclopRRT"
 UNAVAILABLE = {
     "PDST": "OMPL's control PDST has no Python constructor in the ompl 2.0.1 wheel",
 }
-MODEL_NAMES = ("unicycle", "diffdrive", "car", "car2", "physics")
+MODEL_NAMES = ("unicycle", "diffdrive", "car", "car2", "f16", "physics")
 
 
 def control_planner_names() -> tuple[str, ...]:
@@ -68,7 +69,7 @@ class ControlExpertConfig:
     """A control (kinodynamic or physics) expert: planner, robot model, propagation."""
 
     planner: str = _p("RRT", "control planner: RRT, KPIECE1, EST, SyclopRRT, SyclopEST (OMPL), RRTK, SST, RRTB (mjxplan)")
-    model: str = _p("unicycle", "robot model: unicycle, diffdrive, car, car2 or physics")
+    model: str = _p("unicycle", "robot model: unicycle, diffdrive, car, car2, f16 (Kautham's plane, SE3) or physics")
     time_limit: float = _p(2.0, "planning time limit per query (s)")
     iterations: int = _p(0, "iteration budget for RRTK/SST/RRTB instead of the time limit (0: off); reproducible")
     propagation_step: float = _p(0.1, "propagation step (s); controls last whole numbers of steps")
@@ -93,7 +94,8 @@ class ControlExpertConfig:
     backend: str = _p("auto", "propagation backend for physics: cpu, rollout (mujoco.rollout), mjx or auto")
     params: dict = field(default_factory=dict, metadata={"help": "extra parameters: SST selection_radius/pruning_radius "
                                                              "(absolute; default 0.2/0.1 of one control's reach), "
-                          "Syclop grid, diffdrive wheel_radius/wheel_distance/wheel_speed, physics settings"})
+                          "Syclop grid, diffdrive wheel_radius/wheel_distance/wheel_speed, f16 length/frame, "
+                          "physics settings"})
 
     def __post_init__(self):
         if self.model not in MODEL_NAMES:
@@ -103,6 +105,9 @@ class ControlExpertConfig:
                             f"valid: {', '.join(control_planner_names())}")
         if self.planner not in control_planner_names():
             raise UserError(f"unknown control planner {self.planner!r}; valid: {', '.join(control_planner_names())}")
+        if self.model == "f16" and CONTROL_PLANNERS[self.planner] == "ompl":  # our OMPL setup is planar
+            raise UserError(f"control planner {self.planner!r} cannot plan the f16 model (an SE3 state); "
+                            "valid: RRTB, RRTK, SST")
         for name in ("time_limit", "propagation_step", "goal_tolerance", "resolution"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -131,6 +136,16 @@ def model_from_config(cfg: ControlExpertConfig):
     from ..dynamics.kinematic import make_model
 
     kw: dict = {"control_low": tuple(cfg.control_low), "control_high": tuple(cfg.control_high)}
+    if cfg.model == "f16":  # Kautham's plane on a full SE3 state (dynamics.plane)
+        from ..dynamics.plane import F16Plane
+
+        extra = {k: cfg.params[k] for k in ("length", "frame") if k in cfg.params}
+        if "length" in extra:
+            try:
+                extra["length"] = float(extra["length"])
+            except (TypeError, ValueError):
+                raise UserError(f"model 'f16': length must be a number, got {cfg.params['length']!r}") from None
+        return F16Plane(speed=cfg.speed, steer=cfg.turn, **kw, **extra)
     if cfg.model == "unicycle":
         kw.update(speed=cfg.speed, turn=cfg.turn, forward_only=cfg.forward_only)
     elif cfg.model == "car":
@@ -191,10 +206,12 @@ def make_propagator(scene: Scene, cfg: ControlExpertConfig, checker: Checker | N
         world = PhysicsWorld(scene, margin=cfg.margin, **physics_params(cfg))
         return PhysicsPropagator(world, settings, backend=cfg.backend)
     from ..dynamics.kinematic import Propagator
+    from ..dynamics.plane import PlanePropagator
 
     model = model_from_config(cfg)
     checker = checker or Checker(scene, margin=cfg.margin, backend="cpu")
-    return Propagator(model, scene, _small_batch_validity(checker), settings, start_config=start_config)
+    cls = PlanePropagator if cfg.model == "f16" else Propagator
+    return cls(model, scene, _small_batch_validity(checker), settings, start_config=start_config)
 
 
 def physics_params(cfg: ControlExpertConfig) -> dict:
@@ -216,6 +233,9 @@ class PoseGoal:
 
     def distance(self, X: np.ndarray) -> np.ndarray:
         X = np.atleast_2d(X)
+        if hasattr(self.prop, "pose_distance"):  # full SE3 states (the f16 plane): the propagator's metric
+            d = self.prop.pose_distance(X, self.x)
+            return np.where(np.isfinite(d), d, np.inf)
         from ..spaces import wrap_angle
 
         d = np.linalg.norm(X[:, :2] - self.x[:2], axis=-1) + 0.5 * np.abs(wrap_angle(X[:, 2] - self.x[2]))
@@ -223,7 +243,8 @@ class PoseGoal:
 
     def sample(self, rng) -> np.ndarray:
         x = self.prop.sample_states(rng, 1)[0]
-        x[:3] = self.x[:3]
+        n = getattr(self.prop, "pose_dim", 3)
+        x[:n] = self.x[:n]
         return x
 
 
@@ -288,7 +309,7 @@ class ControlExpert:
             return s.copy()
         if len(s) != self.scene.space.dim:
             raise UserError(f"start has {len(s)} values; the {self.scene.space.kind} space needs {self.scene.space.dim}")
-        if self.scene.space.kind == "SE3":
+        if self.scene.space.kind == "SE3" and not getattr(self.prop, "full_se3", False):
             if np.linalg.norm(s[3:5]) > 1e-6:
                 raise UserError("control expert: an SE3 start must be rotated about z only for planar models")
             if hasattr(self.prop, "poses"):
@@ -341,7 +362,7 @@ class ControlExpert:
 
             sol = rrt_batched(fast, x0, goal, rng, time_limit=cfg.time_limit, iterations=cfg.iterations,
                               goal_bias=cfg.goal_bias, batch=int(cfg.params.get("batch", DEFAULT_BATCH)),
-                              confirm=confirm)
+                              confirm=confirm, intermediate_states=bool(cfg.params.get("intermediate_states", False)))
             if fast is not self.prop:
                 self.prop.checks += fast.checks - c0
             return sol.states, sol.controls, sol.steps, sol.iterations

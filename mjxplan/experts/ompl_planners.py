@@ -120,8 +120,10 @@ SUBSTITUTES: dict[str, tuple[str, str]] = {
     "omplRRTStarPMD": ("RRTstar", "RRT* with path length (Kautham's PMD cost is not available)"),
 }
 # Kautham planners without a counterpart: named in the error message.
-KAUTHAM_UNSUPPORTED = ("omplcRRT", "omplcRRTf16", "omplODERRTPlanner", "omplODEKPIECEPlanner",
+KAUTHAM_UNSUPPORTED = ("omplcRRT", "omplODERRTPlanner", "omplODEKPIECEPlanner",
                        "KPIECECarPlanner", "KPIECEChainPlanner", "KnowledgeOrientedKPIECE2DPlanner")
+# Kautham's F16 control planners: they run on the control expert (kautham.planners.KAUTHAM_PLANNERS)
+KAUTHAM_CONTROL_F16 = ("omplcRRTf16", "omplcSSTf16")
 _ODE_PLANNERS = ("KPIECECarPlanner", "KPIECEChainPlanner", "KnowledgeOrientedKPIECE2DPlanner", "omplODERRTPlanner",
                  "omplODEKPIECEPlanner")
 # Kautham's ODE planners that run on the MuJoCo physics expert (kautham.ode_planners), as (control planner, drive)
@@ -244,6 +246,9 @@ def resolve_planner(name: str) -> str:
                         "MuJoCo physics expert is not supported (planar rigid robots only: "
                         f"{', '.join(ODE_ON_PHYSICS)})")
     hint = " (a Kautham planner this OMPL wheel lacks)" if name in KAUTHAM_UNSUPPORTED else ""
+    if name in KAUTHAM_CONTROL_F16:
+        hint = (" (Kautham's F16 control planner: it runs on mjxplan's control expert for a problem file that "
+                "names it, not as a geometric planner)")
     raise UserError(f"unknown planner {name!r}{hint}; valid: {', '.join(PLANNERS)}; "
                     f"Kautham names: {', '.join(KAUTHAM_ALIASES)}")
 

@@ -24,6 +24,14 @@ _KAUTHAM_NAMES = {_key(n): n for n in _SPELLED}
 _GENERAL = ["_Max Planning Time", "_Simplify Solution", "_Incremental (0/1)"]
 _SAMPLER = "Sampler 0(r) 1(h) 2(sdk) 3(g) 4(gl)"
 _ROADMAP = {"PRM", "PRMstar", "KauthamPRM"}  # planners that draw from the valid-state sampler
+# Kautham's F16 planners (dynamics.plane, kautham.planners._f16_parameters)
+_F16 = ("Kautham's F16 on an SE3 state: speed along the nose, rates v tan(angle)/Length composed on the left as "
+        "Kautham's update; the held control's exact flow (Kautham: Euler steps of PropagationStepSize); ")
+_F16_NOTES = {"omplcRRTf16": _F16 + "OMPL step = PropagationStepSize x Duration; OMPL's control RRT in batches "
+                             "(experts.kinobatch) with exact SE3 nearest neighbours (experts.kinose3); motion ends "
+                             "only (Kautham's intermediate states: control.params.intermediate_states=1)",
+              "omplcSSTf16": _F16 + "the wheel cannot construct oc.SST: mjxplan's SST (experts.kinotree), as for "
+                             "omplcSSTcar; Selection Radius / Pruning Radius either spelling"}
 _OWN_VARIANTS = {"RRTstar": ["Path Bias", "Node Rejection", "Path Sampling Range Factor"],  # Kautham's myRRTstar
                  "KPIECE1": ["maxNumSteps"]}
 
@@ -61,12 +69,16 @@ def catalog() -> list[dict]:
 
     ctrl = ["_Max Planning Time", "PropagationStepSize", "MinDuration", "MaxDuration", "Goal Bias"]
     for k, (planner, model) in KAUTHAM_PLANNERS.items():
-        extra = (["ControlBound_Tras", "ControlBound_Rot", "OnlyForward (0/1)", "CarLength"] if model == "car"
-                 else ["DualDriveRadius", "DualDriveDistance", "ControlBound"])
+        extra = {"car": ["ControlBound_Tras", "ControlBound_Rot", "OnlyForward (0/1)", "CarLength"],
+                 "diffdrive": ["DualDriveRadius", "DualDriveDistance", "ControlBound"],
+                 "f16": ["ControlBound_Tras", "ControlBound_Rot", "Length"]}[model]
+        ignores = ["_Speed Factor", "_Incremental (0/1)", "Duration"]
+        if model == "f16" and planner == "RRTB":
+            extra, ignores = extra + ["Duration"], ignores[:-1]
         if planner == "SST":
             extra += ["SelectionRadius", "PruningRadius"]
-        rows.append({"kautham": k, "runs": f"control {planner} ({model} model)", "note": "",
-                     "honours": ctrl + extra, "ignores": ["_Speed Factor", "_Incremental (0/1)", "Duration"]})
+        rows.append({"kautham": k, "runs": f"control {planner} ({model} model)", "note": _F16_NOTES.get(k, ""),
+                     "honours": ctrl + extra, "ignores": ignores})
     from .planners import UNSUPPORTED_MODELS
 
     for k, why in UNSUPPORTED_MODELS.items():

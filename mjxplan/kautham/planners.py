@@ -43,6 +43,7 @@ setting, is skipped).
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import replace
 
 from ..errors import UserError
@@ -136,15 +137,11 @@ def apply_kautham_parameter(config: ExpertConfig, raw: str, value, strict: bool 
 
 
 # Kautham planners whose robot model has no counterpart here: the reason, said in one line.
-# omplcRRTf16/omplcSSTf16 (src/planner/omplc/omplcRRTf16planner.cpp): an F16 plane, x' = R(q) (u0, 0, 0)
-# and body rotation rates u0 tan(u_i) / Length about x, y, z, on a full SE3 state.
 # KPIECEChainPlanner (omplOpenDE, PlanarChainEnvironment): a fixed-base chain of revolute joints whose hinge
 # velocity servos are driven by 2 controls, the goal region on the last link's position.
-_F16 = ("Kautham's F16 plane model (an SE3 pose steered by speed and roll/pitch/yaw angles) has no counterpart: "
-        "mjxplan's kinodynamic models are planar (unicycle, diffdrive, car, car2)")
 _CHAIN = ("Kautham's ODE planar chain (a fixed-base arm whose 2 joint servos are the controls, the goal on its last "
           "link's position) has no counterpart: mjxplan's physics expert drives a planar mobile base (SE2 state)")
-UNSUPPORTED_MODELS = {"omplcRRTf16": _F16, "omplcSSTf16": _F16, "KPIECEChainPlanner": _CHAIN}
+UNSUPPORTED_MODELS = {"KPIECEChainPlanner": _CHAIN}
 
 
 def kautham_defaults(planner: str, base: ExpertConfig | None = None) -> ExpertConfig:
@@ -198,8 +195,16 @@ KAUTHAM_PLANNERS = {
     "omplcSSTcar": ("SST", "car"),
     "omplcRRTdualdrive": ("RRTB", "diffdrive"),
     "omplcSSTdualdrive": ("SST", "diffdrive"),
+    # Kautham's F16 plane on a full SE3 state (dynamics.plane); the wheel cannot construct oc.SST, so
+    # omplcSSTf16 runs mjxplan's SST (experts.kinotree), as omplcSSTcar does
+    "omplcRRTf16": ("RRTB", "f16"),
+    "omplcSSTf16": ("SST", "f16"),
 }
 _IGNORED = {"Speed Factor", "Incremental (0/1)", "Duration"}
+# omplcRRTf16/omplcSSTf16's constructors: ControlBound_Tras 30, ControlBound_Rot 0.3, Length 0.2,
+# PropagationStepSize 0.01 (and omplcRRTf16's Duration 1), OMPL's 1..10 steps and goal bias 0.05
+F16_DEFAULTS = {"speed": 30.0, "turn": 0.3, "propagation_step": 0.01}
+F16_LENGTH = 0.2
 
 
 def control_config_from_kautham(planner_meta: dict, **overrides) -> ControlExpertConfig:
@@ -224,10 +229,14 @@ def control_config_from_kautham(planner_meta: dict, **overrides) -> ControlExper
 
     kw: dict = {"planner": planner, "model": model}
     params: dict = {}
+    if model == "f16":
+        kw.update(F16_DEFAULTS)
+        params["length"] = F16_LENGTH
     if "Max Planning Time" in p:
         kw["time_limit"] = num("Max Planning Time")
     if "PropagationStepSize" in p:
         kw["propagation_step"] = num("PropagationStepSize")
+    f16_keys = _f16_parameters(name, planner, model, p, num, kw, params)
     for key, dst in (("MinDuration", "min_duration"), ("MaxDuration", "max_duration")):
         if key in p:
             v = num(key)
@@ -252,7 +261,7 @@ def control_config_from_kautham(planner_meta: dict, **overrides) -> ControlExper
     unknown = sorted(set(p) - _IGNORED - {"Max Planning Time", "PropagationStepSize", "MinDuration", "MaxDuration",
                                           "ControlBound_Tras", "ControlBound_Rot", "OnlyForward (0/1)", "CarLength",
                                           "Goal Bias", "SelectionRadius", "PruningRadius", "DualDriveRadius",
-                                          "DualDriveDistance", "ControlBound"})
+                                          "DualDriveDistance", "ControlBound"} - f16_keys)
     if unknown:
         log.info("Kautham planner %s: ignoring parameters %s", name, ", ".join(unknown))
     if "min_duration" in kw and "max_duration" not in kw:
@@ -260,3 +269,33 @@ def control_config_from_kautham(planner_meta: dict, **overrides) -> ControlExper
     kw["params"] = {**params, **overrides.pop("params", {})}
     kw.update(overrides)
     return ControlExpertConfig(**kw)
+
+
+def _f16_parameters(name: str, planner: str, model: str, p: dict, num, kw: dict, params: dict) -> set:
+    """omplcRRTf16/omplcSSTf16's own parameters into kw/params; returns the Kautham names handled.
+
+    Length -> params length; omplcRRTf16's Duration multiplies the propagation step (its OMPL step is
+    PropagationStepSize x Duration, which Kautham integrates in Duration Euler steps and dynamics.plane
+    exactly); omplcSSTf16 declares "Selection Radius"/"Pruning Radius" and reads "SelectionRadius"/
+    "PruningRadius": both spellings are accepted. omplcRRTf16's MinDuration/MaxDuration (not declared by
+    Kautham's omplcRRTf16, whose OMPL default 1..10 its demo repeats) are honoured as for the car.
+    Kautham's omplcRRTf16 also sets OMPL's intermediate states; RRTB adds motion ends only unless
+    params intermediate_states=1 (exact nearest neighbours over the five-fold tree cost more than the
+    extra nodes gain here: BENCHMARKS.md).
+    """
+    if model != "f16":
+        return set()
+    handled = {"Length", "Selection Radius", "Pruning Radius"}
+    if "Length" in p:
+        params["length"] = num("Length")
+    for key, dst in (("Selection Radius", "selection_radius"), ("Pruning Radius", "pruning_radius")):
+        if key in p:
+            params[dst] = num(key)
+    if planner == "RRTB":  # omplcSSTf16 has no Duration (ignored, logged)
+        handled.add("Duration")
+        if "Duration" in p:
+            d = num("Duration")
+            if not (math.isfinite(d) and d > 0):
+                raise UserError(f"Kautham planner {name!r}: Duration must be positive, got {p['Duration']!r}")
+            kw["propagation_step"] = kw["propagation_step"] * d
+    return handled
