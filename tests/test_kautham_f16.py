@@ -286,3 +286,7 @@ def test_an_f16_planner_on_a_planar_space_is_refused(tmp_path):
         make_propagator(sc, f16_config())
     with pytest.raises(UserError, match="cannot plan the f16 model"):
         ControlExpertConfig(planner="RRT", model="f16")
+    from mjxplan.experts.ompl_planners import resolve_planner
+
+    with pytest.raises(UserError, match="F16 control planner: it runs on mjxplan's control expert"):
+        resolve_planner("omplcRRTf16")
