@@ -101,6 +101,10 @@ class NearestIndex:
         d_best = np.full(len(T), np.inf)
         if n > self.built:  # the newest nodes
             best, d_best = self._brute(T, self.built, n)
+        return self._search(T, best, d_best)
+
+    def _search(self, T: np.ndarray, best: np.ndarray, d_best: np.ndarray) -> np.ndarray:
+        """best/d_best (the newest nodes' answer) improved from the indexed nodes."""
         everyone = np.arange(len(T))
         bounds = [None if kd is None else self._query_bin(i, T, self.k, best, d_best, everyone)
                   for i, (_, kd) in enumerate(self.trees)]

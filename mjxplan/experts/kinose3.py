@@ -44,18 +44,9 @@ class SE3NearestIndex(NearestIndex):
         self.levels.append((lo, cKDTree(self.X[lo:n, :3], balanced_tree=False, compact_nodes=False)))
         self.built = n
 
-    def nearest(self, T: np.ndarray, n: int) -> np.ndarray:
-        """Index of the nearest of nodes X[:n] for each target row of T (ties: any one, deterministically)."""
-        T = np.atleast_2d(T)
-        if n - self.built > self.min_rebuild:
-            self._rebuild(n)
-        if not self.built:
-            return self._brute(T, 0, n)[0]
+    def _search(self, T: np.ndarray, best: np.ndarray, d_best: np.ndarray) -> np.ndarray:
+        """best/d_best (the newest nodes' answer) improved from every level (NearestIndex.nearest's core)."""
         m = len(T)
-        best = np.zeros(m, dtype=np.int64)
-        d_best = np.full(m, np.inf)
-        if n > self.built:  # the newest nodes
-            best, d_best = self._brute(T, self.built, n)
         at = np.arange(m)
         kth = []
         for lo, kd in self.levels:
