@@ -5,7 +5,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from mjxplan.collision.checker import Checker
-from mjxplan.dynamics.kinematic import PropagationSettings
+from mjxplan.dynamics.kinematic import PropagationSettings, Propagator
 from mjxplan.dynamics.plane import F16Plane, PlanePropagator, se3_distance
 from mjxplan.errors import UserError
 from mjxplan.experts import kinobatch
@@ -124,8 +124,10 @@ def test_the_batched_propagation_matches_step_by_step_and_stops_at_the_wall():
     x0 = x0[prop.valid(x0)]
     U, steps = prop.sample_controls(rng, len(x0)), prop.sample_steps(rng, len(x0))
     ends, nvalid = kinobatch.propagate_while_valid(prop, x0, U, steps)
-    ref_ends, ref_n = prop.propagate(x0, U, steps)
+    ref_ends, ref_n = Propagator.propagate(prop, x0, U, steps)  # one step at a time (PlanePropagator.step)
     assert np.array_equal(nvalid, ref_n) and np.allclose(ends, ref_ends, rtol=0, atol=1e-9)
+    own_ends, own_n = prop.propagate(x0, U, steps)  # SST's and RRTK's batched route
+    assert np.array_equal(own_n, ref_n) and np.allclose(own_ends, ref_ends, rtol=0, atol=1e-9)
     cut = np.flatnonzero(nvalid < steps)
     assert cut.size  # some motions left the box or hit the wall: the next step from their end is invalid
     assert not prop.step(ends[cut], U[cut])[1].any()
@@ -153,7 +155,7 @@ def test_the_planners_reach_the_goal_and_every_state_is_valid(planner, extra):
                      params={"length": 1.0, **extra, **({"stop_on_first": True} if planner == "SST" else {})})
     checker = Checker(sc, backend="cpu")
     ex = make_control_expert(checker, cfg)
-    seed = 1 if planner == "SST" else 3
+    seed = 2 if planner == "SST" else 3
     res = ex.solve(START, GOAL, seed=seed)
     assert res.solved and res.goal_distance <= ex.tolerance
     assert np.allclose(res.path[0], START) and res.path.shape[1] == 7

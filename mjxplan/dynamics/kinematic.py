@@ -261,6 +261,22 @@ def rk4(model: Model, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
     return model.clamp(y)
 
 
+def valid_prefix(valid, xs: np.ndarray, x0: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """OMPL's propagateWhileValid over precomputed sub-step states xs[S, sub, K, n] of K motions from x0[K, n]
+    lasting steps[K]: all their states checked in one `valid` call; (end states, valid steps taken)."""
+    S, sub, K, n = xs.shape
+    live = np.arange(S)[:, None] < steps[None, :]  # [S, K] steps each motion takes
+    ok = np.zeros((S, sub, K), dtype=bool)
+    si, ki = np.nonzero(live)
+    ok[si, :, ki] = valid(xs[si, :, ki].reshape(-1, n)).reshape(len(si), sub)
+    good = ok.all(axis=1) & live  # [S, K]
+    nvalid = np.where(good.all(axis=0), steps, np.argmin(good, axis=0))
+    ends = np.array(x0, dtype=float)
+    done = np.flatnonzero(nvalid > 0)
+    ends[done] = xs[nvalid[done] - 1, sub - 1, done]
+    return ends, nvalid.astype(np.int64)
+
+
 # -- scene coupling ---------------------------------------------------------------
 class PoseMap:
     """Map a model's planar pose to the scene's configuration (SE2, planar SE3, or R2).

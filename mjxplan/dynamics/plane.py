@@ -55,7 +55,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..scene import Scene
-from .kinematic import Model, PropagationSettings, Propagator, _control_box, _p, _positive
+from .kinematic import Model, PropagationSettings, Propagator, _control_box, _p, _positive, valid_prefix
 
 FRAMES = ("world", "body")
 
@@ -211,6 +211,16 @@ class PlanePropagator(Propagator):
         """
         times = (np.arange(S)[:, None] * self.settings.step + self._times[None, :]).ravel()
         return self.model.flow(np.asarray(x0, dtype=float), U, times).reshape(S, self.substeps, len(U), 7)
+
+    def propagate(self, x0: np.ndarray, u: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`Propagator.propagate` with every motion's sub-step states in one flow call and one validity batch
+        (SST and RRTK propagate one or a few controls at a time: one call instead of one per step)."""
+        u = np.atleast_2d(np.asarray(u, dtype=float))
+        steps = np.asarray(steps, dtype=np.int64).reshape(-1)
+        x = np.array(np.broadcast_to(np.asarray(x0, dtype=float), (len(u), 7)))
+        with np.errstate(all="ignore"):
+            xs = self.substates(x, u, int(steps.max(initial=0)))
+        return valid_prefix(self.valid, xs, x, steps)
 
     def step(self, x: np.ndarray, u: np.ndarray, check_end: bool = True) -> tuple[np.ndarray, np.ndarray]:
         x = np.array(x, dtype=float, ndmin=2)

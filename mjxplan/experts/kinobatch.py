@@ -93,7 +93,7 @@ def propagate_while_valid(prop, x0, U, steps, intermediate: bool = False):
     invalid one. Analytic propagators only. With `intermediate`, also the state after each
     propagation step, [S, K, n] (OMPL's intermediate states).
     """
-    from ..dynamics.kinematic import rk4
+    from ..dynamics.kinematic import rk4, valid_prefix
 
     K, n = U.shape[0], prop.state_dim
     S, sub = int(steps.max(initial=0)), prop.substeps
@@ -108,18 +108,10 @@ def propagate_while_valid(prop, x0, U, steps, intermediate: bool = False):
                 for j in range(sub):
                     x = rk4(prop.model, x, U, prop.dt)
                     xs[s, j] = x
-    live = np.arange(S)[:, None] < steps[None, :]  # [S, K] steps each motion takes
-    ok = np.zeros((S, sub, K), dtype=bool)
-    si, ki = np.nonzero(live)
-    ok[si, :, ki] = prop.valid(xs[si, :, ki].reshape(-1, n)).reshape(len(si), sub)
-    good = ok.all(axis=1) & live  # [S, K]
-    nvalid = np.where(good.all(axis=0), steps, np.argmin(good, axis=0))
-    ends = np.array(x0, dtype=float)
-    done = np.flatnonzero(nvalid > 0)
-    ends[done] = xs[nvalid[done] - 1, sub - 1, done]
+    ends, nvalid = valid_prefix(prop.valid, xs, x0, steps)
     if intermediate:
-        return ends, nvalid.astype(np.int64), xs[:, sub - 1]
-    return ends, nvalid.astype(np.int64)
+        return ends, nvalid, xs[:, sub - 1]
+    return ends, nvalid
 
 
 def _chains(step_states, near, U, nvalid, ok, size):
