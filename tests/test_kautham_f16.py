@@ -233,6 +233,16 @@ def test_kautham_parameters_map_onto_the_f16_expert():
     assert (sst.params["selection_radius"], sst.params["pruning_radius"]) == (0.4, 0.2)
     bare = control_config_from_kautham({"name": "omplcRRTf16", "parameters": {}})  # Kautham's constructor
     assert (bare.speed, bare.turn, bare.propagation_step, bare.params["length"]) == (30.0, 0.3, 0.01, 0.2)
+    from mjxplan.kautham.solve import solve_problem
+
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as d:  # --param / params: Kautham's names as the file's, fields typed
+        p = solve_problem(write_problem(Path(d), F16_PARAMS), iterations=5,
+                          params={"Goal Bias": "0.3", "Length": "0.7", "goal_tolerance": "0.04"})
+        c = p.control_config
+        assert (c.goal_bias, c.params["length"], c.goal_tolerance) == (0.3, 0.7, 0.04)
     from mjxplan.kautham.catalog import catalog
 
     row = next(r for r in catalog() if r["kautham"] == "omplcRRTf16")
@@ -263,6 +273,12 @@ def test_the_kautham_file_loads_solves_and_exports_controls(tmp_path):
     rec = p.path_record()
     assert rec["space"]["kind"] == "SE3" and len(rec["waypoints"][0]) == 7
     json.dumps(rec)
+    from mjxplan.cli import main  # --param: an expert field from text, a Kautham name as the file's
+
+    out = tmp_path / "path.json"
+    assert main(["solve", str(xml), "--out", str(out), "--seed", "1", "--iterations", "20000", "--time", "60",
+                 "--param", "goal_tolerance=0.05", "--param", "Goal Bias=0.05"]) == 0
+    assert json.loads(out.read_text())["space"]["kind"] == "SE3"
 
 
 @pytest.mark.parametrize("name, value, words", [("Length", "-1", "length must be a positive number"),

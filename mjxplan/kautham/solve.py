@@ -96,9 +96,20 @@ def _solve_ode(p: "Problem", meta: dict, planner, time_limit) -> "Problem":
 
 def _solve_control(p: "Problem", meta: dict, planner, time_limit, iterations, params) -> "Problem":
     """A Kautham control problem (omplcRRTcar, ...): the kinodynamic expert with the file's parameters."""
+    from dataclasses import fields
+
+    from ..config import parse_value
+    from ..experts.control import ControlExpertConfig
     from .planners import control_config_from_kautham
 
-    overrides = dict(params or {})
+    # --param NAME=VALUE: the expert's fields typed from their text, Kautham's names (Goal Bias, Length, ...)
+    # mapped as the file's own parameters
+    typed = {f.name for f in fields(ControlExpertConfig)}
+    raw = dict(params or {})
+    overrides = {k: parse_value(v) if isinstance(v, str) else v for k, v in raw.items() if k in typed}
+    extra = {k: v for k, v in raw.items() if k not in typed}
+    if extra:
+        meta = {**(meta or {"name": "omplcRRTcar"}), "parameters": {**((meta or {}).get("parameters") or {}), **extra}}
     if planner is not None:
         overrides["planner"] = planner
     if time_limit is not None:
