@@ -73,8 +73,10 @@ def run(args) -> int:
         from ..collision.why import invalid_query_reason
 
         q = getattr(problem, "_query", None) or (None, None)  # the query the planner was given
+        name = (getattr(getattr(problem, "control_config", None), "planner", None)
+                or getattr(problem, "grid_planner", None) or problem.config.planner)  # the planner that ran
         print(f"mjxplan solve: no solution within {problem.config.time_limit:g} s "
-              f"({problem.config.planner}, status {r.status}{invalid_query_reason(problem.checker, *q, r.status)})",
+              f"({name}, status {r.status}{invalid_query_reason(problem.checker, *q, r.status)})",
               file=sys.stderr)
         return 1
     path = r.path

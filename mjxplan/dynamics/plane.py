@@ -40,7 +40,8 @@ Validity follows `kinematic.Propagator`: each propagation step is split into
 `substeps` so that one sub-step moves the pose distance by at most
 `resolution` x the space's extent, and every sub-step state is checked.
 `substates` integrates many motions at once for the batched RRT
-(experts.kinobatch), with the same numbers `step` gives one step at a time.
+(experts.kinobatch) and `propagate` (SST, RRTK), to rounding the states `step`
+gives one step at a time (the flow composes exactly).
 
 Metric (`distance`, nearest neighbours and the goal region): OMPL's SE3
 distance with unit weights, |dp| + acos(|<q1, q2>|) (half the rotation angle
