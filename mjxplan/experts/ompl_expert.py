@@ -17,7 +17,7 @@ from ..collision.checker import Checker
 from .base import ExpertConfig, PlanResult, validate_config
 from .ompl_states import array_to_state, ompl_space
 from .fastcheck import FastValidity, make_motion_validator
-from .ompl_planners import planner_spec, resolve_planner
+from .ompl_planners import CELL_SIZE, planner_spec, resolve_planner
 
 _ENDPOINT_TOL = 1e-6
 
@@ -92,11 +92,25 @@ class OmplExpert:
     def _new_planner(self):
         p = getattr(self._og, self.spec.name)(self.si)
         for setter, value in self._setters:
+            if setter == CELL_SIZE:
+                self._set_cell_size(p, value)
+                continue
             try:
                 getattr(p, setter)(value)
             except (RuntimeError, ValueError) as e:
                 raise UserError(f"planner {self.spec.name}: {setter}({value!r}) failed: {e}") from None
         return p
+
+    def _set_cell_size(self, planner, size: float) -> None:
+        """Kautham's KPIECE "Cell Size" (omplKPIECEplanner.cpp, setParameters): every axis of the space's default
+        projection, which the planner then uses; negative keeps OMPL's default (extent/20 per axis)."""
+        if size == 0:
+            raise UserError(f"planner {self.spec.name}: cell_size must be positive (negative: the projection's default)")
+        pe = self.ospace.getDefaultProjection()
+        if size > 0:
+            for i in range(pe.getDimension()):
+                pe.setCellSizes(i, float(size))
+        planner.setProjectionEvaluator(pe)
 
     def _termination(self, counter: list):
         ob = self._ob

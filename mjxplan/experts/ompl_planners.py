@@ -152,6 +152,9 @@ OMPL_NAMES: dict[str, str] = {
     "FailedExpansionCellScoreFactor": "failed_expansion_score_factor",
     "FrontierNodeRatio": "frontierNodeRatio",  # TRRT's declared name
 }
+# Kautham's omplKPIECEPlanner "Cell Size": every axis of the planner's projection gets this cell size (a negative
+# value keeps the projection's default, extent/20 per axis); the expert applies it (OmplExpert._new_planner)
+CELL_SIZE = "_cell_size"
 _NOT_PARAMS = {"Name", "ProblemDefinition", "ProjectionEvaluator", "DefaultConnectionStrategy"}
 _TYPES = {"bool": bool, "int": int, "float": float, "str": str}  # str: our planners' file paths
 
@@ -273,6 +276,9 @@ def planner_spec(name: str) -> PlannerSpec:
         params[primary] = Param(primary, attr, _TYPES[kind])
         aliases[primary] = primary
         aliases[_snake(suffix)] = primary
+    if not info.impl and hasattr(cls, "setProjectionEvaluator"):  # the KPIECE family: Kautham's "Cell Size"
+        params["cell_size"] = Param("cell_size", CELL_SIZE, float)
+        aliases["cell_size"] = "cell_size"
     return PlannerSpec(info, params, aliases)
 
 

@@ -12,7 +12,7 @@ from ..experts.ompl_planners import KAUTHAM_ALIASES, SUBSTITUTES, planner_spec
 
 # Kautham's spelling of each PLANNER key (planners.py keys are normalised: lower case, no leading underscore)
 _SPELLED = ("Range", "Goal Bias", "DelayCC (0/1)", "MaxNearestNeighbors", "minValidPathFraction",
-            "failedExpansionScoreFactor", "DistanceThreshold", "BounceDistanceThreshold", "BounceSteps", "MinGrowTime",
+            "failedExpansionScoreFactor", "Cell Size", "DistanceThreshold", "BounceDistanceThreshold", "BounceSteps", "MinGrowTime",
             "MinExpandTime", "Use K-Nearest (0/1)", "K-Neigh Factor", "Delay CC (0/1)", "Pruning (0/1)",
             "Prune Threshold", "Pruned Measure (0/1)", "Informed Sampling (0/1)", "Sample Rejection (0/1)",
             "New State Rejection (0/1)", "Admissible Cost2Come (0/1)", "Focus Search (0/1)", "Num Sampling Attempts",

@@ -11,6 +11,7 @@ sets `<Parameter name="...">value</Parameter>`s. Kautham's own names map as:
   MaxNearestNeighbors     -> params max_nearest_neighbors
   minValidPathFraction    -> params min_valid_path_fraction
   failedExpansionScoreFactor -> params failed_expansion_score_factor
+  Cell Size               -> params cell_size (KPIECE: every projection axis; negative: OMPL's extent/20)
   Optimize none(0)/dist(1)/clear(2)/PMD(3) = 1 -> objective path_length
   <SynergyTree synergyTree=file> -> params synergy_tree (the FOS planners; path resolved beside the problem)
   PMD Bias, Time Step     -> params pmd_bias, time_step (FOSRRT)
@@ -31,7 +32,7 @@ The leading underscore is optional (Kautham's XML files carry it, its C++
 drops it). RRT*'s settings under Kautham's names (Use K-Nearest (0/1), K-Neigh
 Factor, Pruning (0/1), Informed Sampling (0/1), ...) map onto OMPL's RRT*.
 Parameters of Kautham's own planner variants (Path Bias, Node Rejection,
-Path Sampling Range Factor, Cell Size, maxNumSteps, ...) and parameters the
+Path Sampling Range Factor, maxNumSteps, ...) and parameters the
 chosen planner lacks are skipped with a warning, as Kautham itself does.
 Kautham's defaults apply when the file omits them: 10 s, simplification on
 (shorten and smooth), and Range 0.05 for its RRT, RRTConnect, RRT*, KPIECE, LazyRRT,
@@ -58,7 +59,7 @@ GENERAL = {"max planning time": "time_limit", "simplify solution": "simplify", "
 PLANNER = {
     "range": "range", "goal bias": "goal_bias", "delaycc (0/1)": "delay_collision_checking",
     "maxnearestneighbors": "max_nearest_neighbors", "minvalidpathfraction": "min_valid_path_fraction",
-    "failedexpansionscorefactor": "failed_expansion_score_factor",
+    "failedexpansionscorefactor": "failed_expansion_score_factor", "cell size": "cell_size",
     # Kautham's FOS planners (experts/own/fos_planners.py); omplFOSTRRT spells two TRRT names its own way
     "pmd bias": "pmd_bias", "time step": "time_step", "admissible cost2come (0/1)": "use_admissible_heuristic",
     "temp change factor": "temp_change_factor", "frontier node ratio": "frontierNodeRatio",
