@@ -64,6 +64,7 @@ def test_invalid_start_says_which_bodies_collide(tmp_path, capsys):
     assert main(["solve", str(xml), "--out", str(out), "--time", "1"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "status invalid_start; the start collides: " in err[0] and "obstacle block" in err[0]
+    assert "the start is invalid, nothing was planned" in err[0] and "no solution within" not in err[0]
     assert not out.exists()
 
 

@@ -39,6 +39,13 @@ def collisions(checker, q, limit: int = 3) -> list[str]:
     return seen
 
 
+def unsolved_head(status: str, time_limit: float) -> str:
+    """How an unsolved query starts its one line: an invalid start or goal is not a time-out."""
+    if status in ("invalid_start", "invalid_goal"):
+        return f"the {status.split('_')[1]} is invalid, nothing was planned"
+    return f"no solution within {time_limit:g} s"
+
+
 def invalid_query_reason(checker, start, goal, status: str) -> str:
     """'; start collides: link a with obstacle b' for an invalid_start / invalid_goal status, else ''."""
     which = {"invalid_start": ("start", start), "invalid_goal": ("goal", goal)}.get(status)
