@@ -103,7 +103,27 @@ def _steps(page, wd: Path, tmp: Path, log: Path) -> None:
         try:
             expect(body).to_contain_text(text, timeout=timeout * 1000)
         except AssertionError:
-            raise AssertionError(f"page never showed {text!r}; server log:\n{log.read_text()[-3000:]}") from None
+            shown = body.inner_text()[:1500]
+            raise AssertionError(f"page never showed {text!r}; the page:\n{shown}\nserver log:\n"
+                                 f"{log.read_text()[-3000:]}") from None
+
+    def commit(label, value):
+        field(label).fill(value)
+        field(label).press("Tab")  # commit the field: viser sends a value to the server when it settles
+        expect(field(label)).to_have_value(value)
+
+    def click_until(name, text, tries=8):
+        # viser throttles its field updates, and a loaded CI machine can deliver the click first: the
+        # buttons used here are idempotent (Apply, Set start), so click again until the answer shows
+        for _ in range(tries - 1):
+            click(name)
+            try:
+                expect(body).to_contain_text(text, timeout=5000)
+                return
+            except AssertionError:
+                page.wait_for_timeout(1000)
+        click(name)
+        wait_for(text, timeout=20)
 
     # 1. config: a refused value, then the tiny config, saved
     tab("1 Config")
@@ -111,12 +131,9 @@ def _steps(page, wd: Path, tmp: Path, log: Path) -> None:
     click("Apply")
     wait_for("'envs': must be at least 1")
     for key, value in (("envs", "3"), ("paths_per_env", "10"), ("workers", "1"), ("scene", '{"family": "s2d"}')):
-        field(key).fill(value)
-        field(key).press("Tab")  # commit the field: viser sends a value to the server when it settles
-        expect(field(key)).to_have_value(value)
-    page.wait_for_timeout(500)  # viser throttles its update messages: let the last one reach the server
-    click("Apply")
-    wait_for(re.compile(r"applied [a-z_, ]*paths_per_env"))
+        commit(key, value)
+    page.wait_for_timeout(500)
+    click_until("Apply", re.compile(r"applied [a-z_, ]*paths_per_env"))
     click("Save")
     wait_for("saved")
     saved = json.loads((wd / "config.json").read_text())
@@ -152,8 +169,9 @@ def _steps(page, wd: Path, tmp: Path, log: Path) -> None:
 
     # 5. train two epochs of a small network
     tab("5 Train")
-    field("epochs").fill("2")
-    field("settings").fill("model.enet_layers=[32] model.pnet_layers=[32,16] model.latent=4 batch_size=16")
+    commit("epochs", "2")
+    commit("settings", "model.enet_layers=[32] model.pnet_layers=[32,16] model.latent=4 batch_size=16")
+    page.wait_for_timeout(1500)  # Train is not idempotent: give the throttled updates time to arrive
     click("Train")
     wait_for("done: 2 epochs", timeout=300)
     run = wd / "mpnet"
@@ -173,15 +191,13 @@ def _steps(page, wd: Path, tmp: Path, log: Path) -> None:
     tab("7 Query")
     start = field("start").input_value()
     assert len(start.split()) == 2
-    field("start").fill("100 100")
-    click("Set start")
-    wait_for("is outside the bounds")
+    commit("start", "100 100")
+    click_until("Set start", "is outside the bounds")
     expect(field("start")).to_have_value(start)
     unseen = json.loads((ds.parent / f"{ds.name}_native" / "info.json").read_text())["splits"]["test_unseen"]["envs"][0]
     ob = Dataset.open(ds).env(unseen).scene.active_obstacles[0]
-    field("start").fill(f"{ob.pos[0]} {ob.pos[1]}")
-    click("Set start")
-    wait_for("is in collision")
+    commit("start", f"{ob.pos[0]} {ob.pos[1]}")
+    click_until("Set start", "is in collision")
     expect(field("start")).to_have_value(start)
 
     # 8. the network, the hybrid planner and the expert on that query

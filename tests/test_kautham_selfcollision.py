@@ -117,6 +117,50 @@ def test_collision_checking_preferred_over_collision(tmp_path):
     assert not _valid_at_zero(plain)
 
 
+def _marker(xyz, size=0.02, kind="revolute"):
+    """A base box (0.4 m) and a small marker box fixed to a hub that turns about z: base (0) and marker (2)
+    are checked by Kautham's rule, one joint apart."""
+    return [_link("base", _box((0.4, 0.4, 0.4))), _link("hub"), _link("marker", _box((size,) * 3, xyz)),
+            _link("far", _box(SMALL, FAR)), _joint("j1", "base", "hub", kind), _joint("jm", "hub", "marker", "fixed"),
+            _joint("j2", "hub", "far")]
+
+
+@pytest.mark.parametrize("kind", ["revolute", "fixed"])
+def test_a_link_wholly_inside_another_never_collides(tmp_path, kind):
+    # Kautham's FCL checks triangle meshes: a marker inside the base box crosses no surface at any angle
+    # (MuJoCo's solid boxes would overlap everywhere). Left out of the model: valid on the CPU, batched too.
+    path = _write(tmp_path, f"inside_{kind}", _marker((0.05, 0, 0), kind=kind))
+    scene = _scene(path)
+    from mjxplan.collision import surface_pairs
+
+    never = surface_pairs.never_touching(scene.robot.mjcf, [["base", "hub", "marker", "far"]])
+    assert frozenset(("base", "marker")) in never
+    assert frozenset(("base", "far")) not in never  # apart: left to MuJoCo's check
+    c = Checker(scene, backend="cpu", copies=4)
+    q = np.random.default_rng(0).uniform(-3, 3, size=(16, len(scene.space.low)))
+    assert c.valid(q).all() and all(c.valid_one(x) for x in q[:4])
+
+
+def test_a_link_crossing_the_surface_at_some_angle_is_still_checked(tmp_path):
+    # the marker pokes out of the base at angle 0 (its x spans 0.17-0.21 of the base's 0.2): kept, invalid there
+    path = _write(tmp_path, "poking", _marker((0.19, 0, 0), size=0.04))
+    from mjxplan.collision import surface_pairs
+
+    scene = _scene(path)
+    assert surface_pairs.never_touching(scene.robot.mjcf, [["base", "hub", "marker", "far"]]) == frozenset()
+    assert not Checker(scene, backend="cpu").valid_one(np.zeros(len(scene.space.low)))
+
+
+def test_the_safety_margin_keeps_a_pair_that_comes_within_it(tmp_path):
+    # the marker's surface stays 0.025 m inside the base's: left out at margin 0.01, checked at margin 0.02
+    from mjxplan.collision import surface_pairs
+
+    scene = _scene(_write(tmp_path, "margin", _marker((0.0, 0, 0.165), size=0.02)))
+    group = [["base", "hub", "marker", "far"]]
+    assert surface_pairs.never_touching(scene.robot.mjcf, group, margin=0.01)
+    assert not surface_pairs.never_touching(scene.robot.mjcf, group, margin=0.02)
+
+
 def test_batch_of_copies_agrees_with_single_checks(tmp_path):
     path = _write(tmp_path, "separated", _fingers(spacer_between=True))
     scene = _scene(path)
@@ -130,8 +174,16 @@ def test_batch_of_copies_agrees_with_single_checks(tmp_path):
     assert batch.any() and not batch.all()
 
 
-def test_rule_in_the_compiled_model_matches_mujoco_welds(tmp_path):
-    """The excludes / explicit pairs assume MuJoCo's weld groups; check them against the compiled model."""
+@pytest.mark.parametrize("prune", [False, True])
+def test_rule_in_the_compiled_model_matches_mujoco_welds(tmp_path, monkeypatch, prune):
+    """The excludes / explicit pairs assume MuJoCo's weld groups; check them against the compiled model.
+
+    prune: the pairs that can never touch (surface_pairs: welded or one hinge apart, boxes far apart)
+    are left out as well; without it every pair of Kautham's rule is checked."""
+    from mjxplan.collision import surface_pairs
+
+    if not prune:
+        monkeypatch.setattr(surface_pairs, "never_touching", lambda *a, **k: frozenset())
     path = _write(tmp_path, "chain", [_link("A", _box(SMALL)), _link("B", _box(SMALL, FAR)),
                                       _link("C", _box(SMALL, (0, 0, 1))), _link("D", _box(SMALL, (0, 1, 1))),
                                       _link("E", _box(SMALL, (1, 1, 0))),
@@ -142,11 +194,14 @@ def test_rule_in_the_compiled_model_matches_mujoco_welds(tmp_path):
     m = c.model
     order = ["A", "B", "C", "D", "E"]
     parent = {"B": "A", "C": "B", "D": "C", "E": "D"}
+    never = surface_pairs.never_touching(scene.robot.mjcf, [order])
+    if prune:  # A-C welded to B... no pair is enclosed: apart ones are left to MuJoCo's check
+        assert never == frozenset()
     for k in range(3):
         ids = {n: m.body(f"r{k}_{n}").id for n in order}
         for i, a in enumerate(order):
             for b in order[i + 1:]:
-                want = link_rule.kautham_checks(order, parent, a, b)
+                want = link_rule.kautham_checks(order, parent, a, b) and frozenset((a, b)) not in never
                 assert _mujoco_checks(m, ids[a], ids[b]) == want, (k, a, b)
     # no pair or exclude joins two copies
     copy_of = c.geom_copy
@@ -240,9 +295,10 @@ def test_kautham_two_robot_demo_checks_robot_robot():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", ["adjacent", "separated", "chain"])
+@pytest.mark.parametrize("case", ["adjacent", "separated", "chain", "inside"])
 def test_mjx_checker_agrees_with_cpu(tmp_path, case):
-    """MJX honours the excludes (adjacent) and the explicit pairs (chain: A-C always overlap)."""
+    """MJX honours the excludes (adjacent), the explicit pairs (chain: A-C always overlap) and the pairs
+    left out (inside: a marker wholly inside the base)."""
     from mjxplan.collision.mjx_checker import BatchChecker
 
     if case == "chain":
@@ -250,6 +306,8 @@ def test_mjx_checker_agrees_with_cpu(tmp_path, case):
                  _link("C", _box((0.2, 0.2, 0.2), (0.1, 0, 0))), _link("D", _box(SMALL, (-1, 1, 1))),
                  _joint("ab", "A", "B", "fixed"), _joint("bc", "B", "C", "fixed"), _joint("cd", "C", "D"),
                  _link("E", _box(SMALL, (-1, 1, -1))), _joint("de", "D", "E")]
+    elif case == "inside":
+        parts = _marker((0.05, 0, 0))
     else:
         parts = _fingers(spacer_between=case == "separated")
     scene = _scene(_write(tmp_path, case, parts))
@@ -259,4 +317,4 @@ def test_mjx_checker_agrees_with_cpu(tmp_path, case):
     cpu = Checker(scene, backend="cpu").valid(q)
     mjx = BatchChecker([scene]).valid(np.zeros(len(q), dtype=np.int32), q)
     assert np.array_equal(cpu, np.asarray(mjx))
-    assert bool(cpu[0]) == (case == "adjacent")
+    assert bool(cpu[0]) == (case in ("adjacent", "inside"))

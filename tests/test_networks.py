@@ -190,3 +190,17 @@ def test_dataset_dir_with_native_subfolder(native, tmp_path):
     shutil.copytree(native.parent / "dataset", ds)
     shutil.copytree(native, ds / "native")
     assert NativeData.open(ds).root == ds / "native"
+
+
+def test_native_and_dataset_moved_together(native, tmp_path):
+    # info.json names its dataset by an absolute path: a copy of the pair elsewhere still finds its own dataset
+    moved = tmp_path / "moved"
+    shutil.copytree(native.parent / "dataset", moved / "dataset")
+    shutil.copytree(native, moved / native.name)
+    info = json.loads((moved / native.name / "info.json").read_text())
+    info["dataset"] = str(tmp_path / "gone" / "dataset")
+    (moved / native.name / "info.json").write_text(json.dumps(info))
+    assert NativeData.open(moved / native.name).dataset.root == moved / "dataset"
+    shutil.rmtree(moved / "dataset")
+    with pytest.raises(UserError, match="dataset .* not found"):
+        NativeData.open(moved / native.name).dataset

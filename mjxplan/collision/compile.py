@@ -32,7 +32,7 @@ import numpy as np
 
 from ..scene import Geom, Robot, Scene
 from ..spaces import Space
-from . import link_rule
+from . import link_rule, surface_pairs
 
 log = logging.getLogger("mjxplan")
 
@@ -204,11 +204,15 @@ def _add_robot(spec: mujoco.MjSpec, robot: Robot, k: int, margin: float) -> None
         groups = link_rule.take(child, prefix)  # URDF robots: Kautham's link order
         base.add_frame().attach_body(top, prefix, "")
         if robot.self_collision and groups is not None:
-            n_ex, n_pair = link_rule.apply(spec, base, groups, prefix)
+            bare = [[n[len(prefix):] for n in g] for g in groups]
+            never = surface_pairs.never_touching(robot.mjcf, bare, margin)
+            skip = frozenset(frozenset(prefix + n for n in pair) for pair in never)
+            n_ex, n_pair = link_rule.apply(spec, base, groups, prefix, skip)
             if k == 0:
                 _log_once(f"robot {robot.name!r}: self-collision by Kautham's link rule (file order, links i, j "
                           f"checked when j >= i + 2 and not parent-child): {n_ex} MuJoCo body pairs excluded, "
-                          f"{n_pair} geom pairs added")
+                          f"{n_pair} geom pairs added; {len(never)} link pairs left out that never touch "
+                          "on Kautham's triangle meshes (welded or one joint apart: apart or one inside the other)")
 
 
 @dataclass

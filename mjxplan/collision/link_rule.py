@@ -78,10 +78,12 @@ def _welds(spec: mujoco.MjSpec):
     return weld_of, parent_weld
 
 
-def apply(spec: mujoco.MjSpec, top, groups: list[list[str]], prefix: str) -> tuple[int, int]:
+def apply(spec: mujoco.MjSpec, top, groups: list[list[str]], prefix: str,
+          skip: frozenset = frozenset()) -> tuple[int, int]:
     """Make MuJoCo check exactly Kautham's pairs among the bodies at and under `top`.
 
-    Bodies outside every group (a rigid robot's holder) count as robots of their own.
+    Bodies outside every group (a rigid robot's holder) count as robots of their own. `skip`:
+    pairs of (prefixed) body names left unchecked, those that never touch (`surface_pairs`).
     Returns (excludes added, explicit geom pairs added)."""
     every = [top, *top.find_all(mujoco.mjtObj.mjOBJ_BODY)]
     for n, b in enumerate(every):  # pairs, excludes and weld groups go by name
@@ -101,7 +103,8 @@ def apply(spec: mujoco.MjSpec, top, groups: list[list[str]], prefix: str) -> tup
         for b2 in bodies[i + 1:]:
             g1, g2 = member.get(b1.name), member.get(b2.name)
             if g1 is not None and g1 == g2:
-                wanted = kautham_checks(groups[g1], parent, b1.name, b2.name)
+                wanted = (kautham_checks(groups[g1], parent, b1.name, b2.name)
+                          and frozenset((b1.name, b2.name)) not in skip)
             else:  # two robots (or a robot and a rigid one): always checked
                 wanted = True
             w1, w2 = weld_of(b1), weld_of(b2)

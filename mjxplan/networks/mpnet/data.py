@@ -181,7 +181,8 @@ class NativeData:
         if not ref:
             raise UserError(f"{self.root / 'info.json'}: no 'dataset' field; the scenes are needed for collision checks")
         p = Path(ref)
-        for cand in ([p] if p.is_absolute() else [self.root / p, p, self.root.parent / p]):
+        # an absolute path first, then beside this folder (the pair was moved or copied together)
+        for cand in ([p, self.root.parent / p.name] if p.is_absolute() else [self.root / p, p, self.root.parent / p]):
             if (cand / "manifest.json").is_file():
                 return Dataset.open(cand)
         raise UserError(f"{self.root / 'info.json'}: dataset {ref!r} not found")
