@@ -112,13 +112,13 @@ def _steps(page, wd: Path, tmp: Path, log: Path) -> None:
         field(label).press("Tab")  # commit the field: viser sends a value to the server when it settles
         expect(field(label)).to_have_value(value)
 
-    def click_until(name, text, tries=8):
+    def click_until(name, text, tries=8, first=None):
         # viser throttles its field updates, and a loaded CI machine can deliver the click first: the
         # buttons used here are idempotent (Apply, Set start), so click again until the answer shows
-        for _ in range(tries - 1):
+        for i in range(tries - 1):
             click(name)
             try:
-                expect(body).to_contain_text(text, timeout=5000)
+                expect(body).to_contain_text(first if (first is not None and i == 0) else text, timeout=5000)
                 return
             except AssertionError:
                 page.wait_for_timeout(1000)
@@ -133,7 +133,10 @@ def _steps(page, wd: Path, tmp: Path, log: Path) -> None:
     for key, value in (("envs", "3"), ("paths_per_env", "10"), ("workers", "1"), ("scene", '{"family": "s2d"}')):
         commit(key, value)
     page.wait_for_timeout(500)
-    click_until("Apply", re.compile(r"applied [a-z_, ]*paths_per_env"))
+    # a late answer can be overwritten by the next click's "no change": the fields are applied then,
+    # which the saved file below proves
+    click_until("Apply", re.compile(r"applied [a-z_, ]*paths_per_env|Config - no change"), first=re.compile(
+        r"applied [a-z_, ]*paths_per_env"))
     click("Save")
     wait_for("saved")
     saved = json.loads((wd / "config.json").read_text())
