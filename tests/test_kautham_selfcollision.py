@@ -318,3 +318,39 @@ def test_mjx_checker_agrees_with_cpu(tmp_path, case):
     mjx = BatchChecker([scene]).valid(np.zeros(len(q), dtype=np.int32), q)
     assert np.array_equal(cpu, np.asarray(mjx))
     assert bool(cpu[0]) == (case in ("adjacent", "inside"))
+
+
+ONE_JOINT = """<?xml version="1.0"?>
+<robot name="onejoint">
+  <link name="base"><collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link>
+  <link name="post"><collision><origin xyz="0.6 0 0.3"/><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link>
+  <link name="hub"/>
+  <link name="bar"><collision><origin xyz="0.4 0 0"/><geometry><box size="0.8 0.04 0.04"/></geometry></collision></link>
+  <joint name="bp" type="fixed"><parent link="base"/><child link="post"/></joint>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="hub"/><origin xyz="0 0 0.3"/><axis xyz="0 0 1"/>
+    <limit lower="-1.6" upper="1.6" effort="1" velocity="1"/></joint>
+  <joint name="hb" type="fixed"><parent link="hub"/><child link="bar"/></joint>
+</robot>
+"""
+
+
+def test_a_kautham_robot_with_one_planned_joint_checks_its_links(tmp_path):
+    # Kautham checks every robot's own links, one planned joint or many: the bar (3) hits the post (1)
+    from mjxplan.kautham import problem_file
+
+    (tmp_path / "models" / "robots").mkdir(parents=True)
+    (tmp_path / "models" / "robots" / "onejoint.urdf").write_text(ONE_JOINT)
+    (tmp_path / "p" / "controls").mkdir(parents=True)
+    (tmp_path / "p" / "controls" / "one.cntr").write_text(
+        '<?xml version="1.0"?>\n<ControlSet><Control name="c"><DOF name="onejoint/hub" value="1.0"/></Control>'
+        "</ControlSet>\n")
+    problem = tmp_path / "p" / "one.xml"
+    problem.write_text('<?xml version="1.0"?>\n<Problem name="one"><Robot robot="robots/onejoint.urdf" scale="1"/>'
+                       '<Controls robot="controls/one.cntr"/><Planner><Parameters><Name>omplRRTConnect</Name>'
+                       '</Parameters><Queries><Query><Init>0.0</Init><Goal>1.0</Goal></Query></Queries>'
+                       "</Planner></Problem>\n")
+    scene = problem_file.load(problem)
+    assert scene.robot.joints == ("j1",) and scene.robot.self_collision
+    c = Checker(scene, backend="cpu")
+    assert not c.valid_one(np.array([0.0]))  # the bar along x, through the post
+    assert c.valid_one(np.array([1.5]))

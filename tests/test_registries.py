@@ -80,7 +80,8 @@ def test_family_builds_compiles_checks_and_plans(name):
 def test_every_control_planner_solves_a_near_query(planner):
     scene = make_family("car").sample(2)
     checker = Checker(scene, backend="cpu")
-    config = control_config_for_scene(scene, planner=planner, time_limit=5.0)
+    # Syclop spends about 4 s of its limit on 100,000 free-volume samples before it plans (experts/control.py)
+    config = control_config_for_scene(scene, planner=planner, time_limit=15.0 if "Syclop" in planner else 5.0)
     assert isinstance(config, ControlExpertConfig) and config.planner == planner
     expert = make_expert(checker, config)
     start, goal = near_query(checker, np.random.default_rng(4), control=True)

@@ -10,7 +10,10 @@
 Planners (`control_planner_names()`):
   * OMPL's control module through the ompl 2.0.1 wheel: RRT, KPIECE1, EST,
     SyclopRRT, SyclopEST (Syclop over an x-y grid decomposition). OMPL
-    calls back into Python once per propagation step.
+    calls back into Python once per propagation step. Syclop first samples
+    100,000 states to estimate each region's free volume (not settable
+    through the wheel: its ParamSet is unbound), about 4 s of the time limit
+    on a 2-core CPU.
   * mjxplan's own (experts/kinotree.py): RRTK, a kinodynamic RRT whose
     directed control sampler propagates K candidates in one batched call and
     keeps the best (numpy, one vmapped MJX call, or one threaded

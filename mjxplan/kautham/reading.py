@@ -337,8 +337,10 @@ def _make_robot(body: _Body, m: Mapping, info: dict, roots, cache: dict) -> Robo
         fixed = _fixed_joint_values(body, m, p)
         link_to_joint = {j.link: j.name for j in body.joints}
         planned = [link_to_joint[link] for link in info["joints"]]
+        # Kautham checks a robot's own links whatever the number of planned joints (Robot::autocollision)
         return models.robot_from_urdf(body.model_path, "fixed", planned, base_pos=pos, base_quat=quat,
-                                      joint_values={k: v for k, v in fixed.items() if k not in planned}, **extra)
+                                      joint_values={k: v for k, v in fixed.items() if k not in planned},
+                                      self_collision=True, **extra)
     values = _fixed_joint_values(body, m, p)
     model = _compiled(cache, body.model_path, tuple(roots), body.scale, tuple(sorted(values.items())))
     lo, hi = m.position_box()
