@@ -50,7 +50,7 @@ def _fcl():
 
 def _geom_mesh(m: mujoco.MjModel, g: int):
     """Geom g as a triangle mesh in its own frame (vertices, faces), or None (planes, height fields)."""
-    import trimesh
+    from ..formats.inventor import primitive_mesh
 
     t, size = int(m.geom_type[g]), m.geom_size[g]
     G = mujoco.mjtGeom
@@ -63,27 +63,12 @@ def _geom_mesh(m: mujoco.MjModel, g: int):
 
             f = ConvexHull(v, qhull_options="QJ").simplices.astype(np.int64)
         return (v, f) if len(f) else None
-    # made at unit size and scaled: trimesh drops the faces of a sub-millimetre shape as degenerate
-    if t == G.mjGEOM_BOX:
-        mesh = trimesh.creation.box(extents=(2.0, 2.0, 2.0))
-        mesh.apply_scale(size)
-    elif t == G.mjGEOM_SPHERE:
-        mesh = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
-        mesh.apply_scale(size[0])
-    elif t == G.mjGEOM_CYLINDER:
-        mesh = trimesh.creation.cylinder(radius=1.0, height=2.0, sections=32)
-        mesh.apply_scale((size[0], size[0], size[1]))
-    elif t == G.mjGEOM_CAPSULE:
-        mesh = trimesh.creation.capsule(height=2 * size[1] / size[0], radius=1.0, count=[16, 16])
-        mesh.apply_scale(size[0])
-    elif t == G.mjGEOM_ELLIPSOID:
-        mesh = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
-        mesh.apply_scale(size)
-    else:
+    kind = {int(G.mjGEOM_BOX): "box", int(G.mjGEOM_SPHERE): "sphere", int(G.mjGEOM_CYLINDER): "cylinder",
+            int(G.mjGEOM_CAPSULE): "capsule", int(G.mjGEOM_ELLIPSOID): "ellipsoid"}.get(t)
+    if kind is None:
         return None
-    if len(mesh.faces) == 0:
-        return None
-    return np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.faces, dtype=np.int64)
+    v, f = primitive_mesh(kind, size)
+    return (v, f) if len(f) else None
 
 
 def _bvh(fcl, vertices: np.ndarray, faces: np.ndarray):

@@ -110,19 +110,24 @@ def geom_from_affine(kind: str, size, M: np.ndarray, *, vertices=None, faces=Non
 
 
 def primitive_mesh(kind: str, size) -> tuple[np.ndarray, np.ndarray]:
-    """Triangle mesh of a primitive in its canonical MuJoCo frame."""
+    """Triangle mesh of a primitive in its canonical MuJoCo frame.
+
+    Made at unit size and scaled: trimesh drops the faces of a sub-millimetre shape as degenerate."""
     import trimesh
 
     size = np.asarray(size, dtype=float)
     if kind == "box":
-        m = trimesh.creation.box(extents=2 * size[:3])
-    elif kind == "sphere":
-        m = trimesh.creation.icosphere(subdivisions=2, radius=size[0])
-    elif kind == "ellipsoid":
-        m = trimesh.creation.icosphere(subdivisions=2)
+        m = trimesh.creation.box(extents=(2.0, 2.0, 2.0))
         m.apply_scale(size[:3])
+    elif kind in ("sphere", "ellipsoid"):
+        m = trimesh.creation.icosphere(subdivisions=2)
+        m.apply_scale(size[0] if kind == "sphere" else size[:3])
     elif kind == "cylinder":
-        m = trimesh.creation.cylinder(radius=size[0], height=2 * size[1], sections=24)
+        m = trimesh.creation.cylinder(radius=1.0, height=2.0, sections=24)
+        m.apply_scale((size[0], size[0], size[1]))
+    elif kind == "capsule" and size[0] > 0:
+        m = trimesh.creation.capsule(radius=1.0, height=2 * size[1] / size[0], count=[12, 12])
+        m.apply_scale(size[0])
     elif kind == "capsule":
         m = trimesh.creation.capsule(radius=size[0], height=2 * size[1], count=[12, 12])
     else:
