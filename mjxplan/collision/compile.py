@@ -212,7 +212,7 @@ def _add_robot(spec: mujoco.MjSpec, robot: Robot, k: int, margin: float) -> None
                 _log_once(f"robot {robot.name!r}: self-collision by Kautham's link rule (file order, links i, j "
                           f"checked when j >= i + 2 and not parent-child): {n_ex} MuJoCo body pairs excluded, "
                           f"{n_pair} geom pairs added; {len(never)} link pairs left out that never touch "
-                          "on Kautham's triangle meshes (welded or one joint apart: apart or one inside the other)")
+                          "on Kautham's triangle meshes (one inside the other, or welded apart)")
 
 
 @dataclass
