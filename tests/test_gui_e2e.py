@@ -111,6 +111,9 @@ def _steps(page, wd: Path, tmp: Path, log: Path) -> None:
         field(label).fill(value)
         field(label).press("Tab")  # commit the field: viser sends a value to the server when it settles
         expect(field(label)).to_have_value(value)
+        # viser's client throttles its update messages: one sent right after another can be dropped
+        # (CI once lost paths_per_env between envs and workers), as a person typing never is
+        page.wait_for_timeout(300)
 
     def click_until(name, text, tries=8, first=None):
         # viser throttles its field updates, and a loaded CI machine can deliver the click first: the
@@ -130,16 +133,31 @@ def _steps(page, wd: Path, tmp: Path, log: Path) -> None:
     field("envs").fill("0")
     click("Apply")
     wait_for("'envs': must be at least 1")
-    for key, value in (("envs", "3"), ("paths_per_env", "10"), ("workers", "1"), ("scene", '{"family": "s2d"}')):
+    tiny = {"envs": "3", "paths_per_env": "10", "workers": "1", "scene": '{"family": "s2d"}'}
+    for key, value in tiny.items():
         commit(key, value)
     page.wait_for_timeout(500)
     # a late answer can be overwritten by the next click's "no change": the fields are applied then,
     # which the saved file below proves
     click_until("Apply", re.compile(r"applied [a-z_, ]*paths_per_env|Config - no change"), first=re.compile(
         r"applied [a-z_, ]*paths_per_env"))
-    click("Save")
+    config, saved = wd / "config.json", {}
+    for _ in range(4):  # Save until the file holds every field; a value the server never got is sent again
+        config.unlink(missing_ok=True)
+        click("Save")
+        deadline = time.monotonic() + 10
+        while not config.is_file() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        saved = json.loads(config.read_text()) if config.is_file() else {}
+        got = {"envs": str(saved.get("envs")), "paths_per_env": str(saved.get("paths_per_env")),
+               "workers": str(saved.get("workers")), "scene": json.dumps({"family": saved.get("scene", {}).get("family")})}
+        missing = [k for k in tiny if got[k] != tiny[k]]
+        if not missing:
+            break
+        for key in missing:
+            commit(key, "")
+            commit(key, tiny[key])
     wait_for("saved")
-    saved = json.loads((wd / "config.json").read_text())
     assert (saved["envs"], saved["paths_per_env"], saved["scene"]["family"]) == (3, 10, "s2d")
     notice = page.get_by_text("Software WebGL rendering detected")  # swiftshader's notice: cosmetic
     if notice.count():
