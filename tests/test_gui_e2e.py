@@ -111,8 +111,8 @@ def _steps(page, wd: Path, tmp: Path, log: Path) -> None:
         field(label).fill(value)
         field(label).press("Tab")  # commit the field: viser sends a value to the server when it settles
         expect(field(label)).to_have_value(value)
-        # viser's client throttles its update messages: one sent right after another can be dropped
-        # (CI once lost paths_per_env between envs and workers), as a person typing never is
+        # viser's client sends every input's updates through one 50 ms throttle that keeps only the latest
+        # message: a field's value followed within 50 ms by another field's is dropped (CI lost paths_per_env)
         page.wait_for_timeout(300)
 
     def click_until(name, text, tries=8, first=None):
