@@ -2,11 +2,13 @@
 import json
 
 import numpy as np
+import pytest
 
 from mjxplan.kautham.taskfile import read_taskfile
 from mjxplan.quickstart import quickstart
 
 
+@pytest.mark.slow  # end to end (35-48 s): the default run's 4-minute budget could not hold it
 def test_quickstart_end_to_end(tmp_path):
     out = tmp_path / "qs"
     summary = quickstart(out, envs=4, paths_per_env=6, epochs=2, workers=1)

@@ -80,8 +80,10 @@ def test_family_builds_compiles_checks_and_plans(name):
 def test_every_control_planner_solves_a_near_query(planner):
     scene = make_family("car").sample(2)
     checker = Checker(scene, backend="cpu")
-    # Syclop spends about 4 s of its limit on 100,000 free-volume samples before it plans (experts/control.py)
-    config = control_config_for_scene(scene, planner=planner, time_limit=15.0 if "Syclop" in planner else 5.0)
+    # Syclop spends about 4 s of its limit on 100,000 free-volume samples before it plans (experts/control.py);
+    # SST is anytime and runs its whole limit (it solves this query in about 0.25 s)
+    limit = {"SyclopRRT": 15.0, "SyclopEST": 15.0, "SST": 1.0}.get(planner, 5.0)
+    config = control_config_for_scene(scene, planner=planner, time_limit=limit)
     assert isinstance(config, ControlExpertConfig) and config.planner == planner
     expert = make_expert(checker, config)
     start, goal = near_query(checker, np.random.default_rng(4), control=True)
