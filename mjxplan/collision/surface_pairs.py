@@ -90,7 +90,8 @@ def _path_joints(m: mujoco.MjModel, a: int, b: int) -> list[tuple[int, int]]:
         return chain
 
     ua, ub = up(a), up(b)
-    common = next(x for x in ua if x in set(ub))
+    above_b = set(ub)
+    common = next(x for x in ua if x in above_b)
     return [(j, end) for end, chain in ((a, ua[:ua.index(common)]), (b, ub[:ub.index(common)]))
             for body in chain for j in range(m.body_jntadr[body], m.body_jntadr[body] + m.body_jntnum[body])]
 
@@ -101,6 +102,15 @@ class _Pairs:
         self.d = mujoco.MjData(m)
         self.objects: dict[int, object] = {}
         self.hulls: dict[int, object] = {}
+
+    def pose(self, joints=(), values=()) -> None:
+        """Kinematics with the given joints at the given values, every other joint at qpos0."""
+        self.d.qpos[:] = self.m.qpos0
+        self.d.qpos[self.m.jnt_qposadr[list(joints)]] = values
+        mujoco.mj_kinematics(self.m, self.d)
+
+    def world_vertices(self, g: int) -> np.ndarray:
+        return self.obj(g)[1] @ self.d.geom_xmat[g].reshape(3, 3).T + self.d.geom_xpos[g]
 
     def geoms(self, body: int) -> list[int]:
         m = self.m
@@ -139,12 +149,11 @@ class _Pairs:
         world = {}
         for g in ga + gb:
             R, t = d.geom_xmat[g].reshape(3, 3), d.geom_xpos[g]
-            v = self.obj(g)[1]
             if g not in self.hulls:
-                self.hulls[g] = ConvexHull(v, qhull_options="QJ").equations
+                self.hulls[g] = ConvexHull(self.obj(g)[1], qhull_options="QJ").equations
             eq = self.hulls[g]
             normals = eq[:, :3] @ R.T  # the hull's planes in world coordinates
-            world[g] = (v @ R.T + t, normals, eq[:, 3] - normals @ t)
+            world[g] = (self.world_vertices(g), normals, eq[:, 3] - normals @ t)
 
         def inside(points, planes):
             return bool(np.any(np.all(points @ planes[0].T + planes[1] <= 0, axis=1)))
@@ -158,20 +167,19 @@ class _Pairs:
         anchor, axis = d.xanchor[j], d.xaxis[j] / np.linalg.norm(d.xaxis[j])
         r = 0.0
         for g in geoms:
-            v = self.obj(g)[1] @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g] - anchor
+            v = self.world_vertices(g) - anchor
             r = max(r, float(np.max(np.linalg.norm(v - np.outer(v @ axis, axis), axis=1))))
         return r
 
     def never_touch(self, a: int, b: int) -> bool:
-        m, d = self.m, self.d
+        m = self.m
         ga, gb = self.geoms(a), self.geoms(b)
         if not ga or not gb or any(self.obj(g) is None for g in ga + gb):
             return False
         sides = _path_joints(m, a, b)
         need = 2 * self.margin
         if not sides:  # welded: one pose says it all
-            d.qpos[:] = m.qpos0
-            mujoco.mj_kinematics(m, d)
+            self.pose()
             return self.gap(ga, gb) > need + 1e-9
         if len(sides) > MAX_JOINTS:
             return False
@@ -193,9 +201,7 @@ class _Pairs:
             hinge.append(kind == int(J.mjJNT_HINGE))
         # only a link enclosed by the other (solid hulls overlap, surfaces do not) is answered
         # differently by MuJoCo: pairs apart at mid-range are left to its check, as cheap and as right
-        d.qpos[:] = m.qpos0
-        d.qpos[m.jnt_qposadr[joints]] = [(lo + hi) / 2 for lo, hi in ranges]
-        mujoco.mj_kinematics(m, d)
+        self.pose(joints, [(lo + hi) / 2 for lo, hi in ranges])
         if self.gap(ga, gb) <= need or not self.enclosed(ga, gb):
             return False
         counts = [FIRST_SAMPLES[len(joints)]] * len(joints)
@@ -204,9 +210,7 @@ class _Pairs:
             steps = [(hi - lo) / (n - 1) for (lo, hi), n in zip(ranges, counts)]
             low, reach = np.inf, [0.0 if h else 1.0 for h in hinge]
             for values in itertools.product(*grids):
-                d.qpos[:] = m.qpos0
-                d.qpos[m.jnt_qposadr[joints]] = values
-                mujoco.mj_kinematics(m, d)
+                self.pose(joints, values)
                 low = min(low, self.gap(ga, gb))
                 if low <= need:
                     return False
