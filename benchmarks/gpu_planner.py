@@ -208,6 +208,7 @@ def main(argv=None) -> None:
     p.add_argument("--train-epochs", type=int, default=30, help="epochs of the built model")
     p.add_argument("--planner", nargs="*", default=[], help="more PlannerConfig overrides (KEY=VALUE)")
     p.add_argument("--dump", help="XLA dump folder for the plan stage")
+    p.add_argument("--plan-timeout", type=float, default=150.0, help="seconds the plan stage may take (compiles included)")
     p.add_argument("--stages", nargs="+", default=["plan", "cpu", "train"], choices=["plan", "cpu", "train"])
     p.add_argument("--small", action="store_true", help="toy sizes, to prove the script on a CPU")
     p.add_argument("--stage", help=argparse.SUPPRESS)
@@ -247,7 +248,7 @@ def main(argv=None) -> None:
             if a.dump:
                 penv["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + f" --xla_dump_to={Path(a.dump) / 'plan'}"
                                      " --xla_dump_hlo_as_text").strip()
-            run_stage("plan", base, 150 if not a.small else 900, env=penv, tmp=tmp)
+            run_stage("plan", base, a.plan_timeout if not a.small else 900, env=penv, tmp=tmp)
         if cpu is not None:
             try:
                 out, _ = cpu.communicate(timeout=60 if not a.small else 600)
