@@ -82,3 +82,37 @@ def test_dh_robot_file_exits_2_with_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and ".dh robot format is not supported" in err and "URDF" in err
     assert not out.exists()
+
+
+DEMOS = SHARED / "kautham" / "demos"
+ELE = DEMOS / "OMPL_geo_demos" / "Ele_hole_SE3" / "OMPL_RRTConnect_ele_hole_SE3.xml"
+KPIECE = """<Name>omplKPIECE</Name>
+			<Parameter name="Max Planning Time">120.0</Parameter>
+			<Parameter name="Range">10.0</Parameter>
+			<Parameter name="Goal Bias">0.05</Parameter>
+			<Parameter name="minValidPathFraction">0.2</Parameter>
+			<Parameter name="failedExpansionScoreFactor">0.5</Parameter>"""
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not ELE.is_file(), reason="../shared/kautham is absent")
+def test_ele_hole_kpiece_solves_with_the_files_se3_weights(tmp_path):
+    # the index's omplKPIECE block on the shared Ele_hole models (WeightSE3 rho_r 50): no solution in its 120 s
+    # while OMPL's sampler turned near states anywhere; Kautham's draws turn at most range / rho_r
+    import re
+    import shutil
+
+    from mjxplan.kautham.solve import solve_problem
+
+    shutil.copytree(DEMOS / "models", tmp_path / "models")
+    folder = tmp_path / "OMPL_geo_demos" / "Ele_hole_SE3"
+    shutil.copytree(ELE.parent, folder)
+    text = re.sub(r"<Name>omplRRTConnect</Name>.*?(?=\s*</Parameters>)", KPIECE, ELE.read_text(), flags=re.S)
+    assert 'rho_r="50.0"' in text and "omplKPIECE" in text
+    problem = folder / "OMPL_KPIECE_ele_hole_SE3.xml"
+    problem.write_text(text)
+    p = solve_problem(problem, seed=1)
+    assert p.config.planner == "KPIECE1" and p.config.time_limit == 120.0
+    assert p.result.solved and p.result.time < 120.0
+    q = p.get_path()
+    assert p.checker.motions_valid(q[:-1], q[1:], resolution=p.config.resolution).all()

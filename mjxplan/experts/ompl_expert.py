@@ -27,6 +27,24 @@ def ompl_seed(seed: int) -> int:
     return int(seed) % (2**31 - 2) + 1
 
 
+def kautham_rotation_weight(scene) -> float | None:
+    """OMPL's SO3 subspace weight that makes its near-state draws match Kautham's, from the robot's
+    `<WeightSE3 rho_t rho_r>` (None: the file sets none, or no SE3 robot).
+
+    Kautham (`KauthamStateSampler::sampleUniformNear`) draws a state near another within its weighted
+    metric's ball, so the rotation moves at most range/rho_r and the position range/rho_t. OMPL's compound
+    sampler instead gives each subspace the range times its weight's share, and SO3 a uniform rotation
+    once that share passes pi/4: with weights 1 and rho_t/rho_r the shares are Kautham's bounds.
+    """
+    w = ((scene.meta.get("kautham") or {}).get("robot") or {}).get("weight_se3")
+    if scene.space.kind != "SE3" or not w:
+        return None
+    rho_t, rho_r = float(w.get("rho_t", 1.0)), float(w.get("rho_r", 1.0))
+    if not (rho_t > 0 and rho_r > 0) or rho_t == rho_r:
+        return None
+    return rho_t / rho_r
+
+
 class OmplExpert:
     """Plans queries in one environment with one OMPL geometric planner."""
 
@@ -46,6 +64,12 @@ class OmplExpert:
         self.ss.setStateValidityChecker(self.fast.state_valid)
         self.si = self.ss.getSpaceInformation()
         self.si.setStateValidityCheckingResolution(config.resolution)
+        # planners that draw near states honour a Kautham robot's SE3 weights; OMPL's discrete validator
+        # then spaces its states by the weighted metric, so found paths are re-checked with ours (_solve)
+        w = kautham_rotation_weight(checker.scene) if self.spec.info.samples_near else None
+        self._recheck = w is not None
+        if self._recheck:
+            self.ospace.setSubspaceWeight(1, w)
         if not self.spec.info.last_valid:
             # KPIECE-type planners call checkMotion(s1, s2, lastValid), which the wheel's
             # Python trampoline answers without filling lastValid: they keep OMPL's own
@@ -172,6 +196,10 @@ class OmplExpert:
                               self.fast.checks - c0, counter[0], t_plan)
 
         path = self.ss.getSolutionPath()
+        raw = self._path_array(path) if self._recheck else None
+        if raw is not None and not self._motions_valid(raw):
+            return PlanResult(None, False, math.inf, time.perf_counter() - t0, "recheck_failed",
+                              self.fast.checks - c0, counter[0], t_plan)
         t1 = time.perf_counter()
         if self.config.simplify:
             simplifier = self._og.PathSimplifier(self.si)
@@ -180,6 +208,8 @@ class OmplExpert:
             simplifier.simplify(path, self._ob.plannerNonTerminatingCondition())
         t_simp = time.perf_counter() - t1
         q = self._path_array(path)
+        if raw is not None and not self._motions_valid(q):
+            q = raw  # a shortcut the weighted validator passed and ours does not: keep the checked path
         dt = time.perf_counter() - t0
         checks = self.fast.checks - c0
         if (len(q) < 2 and self.space.distance(start, goal) > _ENDPOINT_TOL) or \
@@ -189,6 +219,10 @@ class OmplExpert:
         q[0], q[-1] = start, goal
         cost = float(np.sum(self.space.distance(q[:-1], q[1:]))) if len(q) > 1 else 0.0
         return PlanResult(q, True, cost, dt, "exact", checks, counter[0], t_plan, t_simp)
+
+    def _motions_valid(self, q: np.ndarray) -> bool:
+        """Every motion of the path valid at the expert's resolution (the dense re-check's states)."""
+        return all(self.fast.motion_valid_q(a.tolist(), b.tolist()) for a, b in zip(q[:-1], q[1:]))
 
     def _path_array(self, path) -> np.ndarray:
         read = self.fast.read

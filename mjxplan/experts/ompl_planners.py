@@ -28,6 +28,8 @@ class PlannerInfo:
     name: str
     optimizing: bool = False  # keeps improving until the budget is spent
     last_valid: bool = False  # uses checkMotion(s1, s2, lastValid): keep OMPL's discrete validator
+    samples_near: bool = False  # extends by states drawn near tree states (OMPL's sampleUniformNear): a Kautham
+    # robot's <WeightSE3> bounds the draw's rotation (OmplExpert: kautham_rotation_weight)
     reproducible: bool = True  # same seed -> same path (with an iteration budget when optimizing)
     exclude: tuple[str, ...] = ()  # setters that exist but refuse to work
     note: str = ""
@@ -62,9 +64,9 @@ PLANNERS: dict[str, PlannerInfo] = {p.name: p for p in (
                 note="a helper thread looks for solutions while the roadmap grows: not reproducible"),
     PlannerInfo("KauthamPRM", reproducible=False, impl="mjxplan.experts.own.kautham_prm:KauthamPRM",
                 note="ours: Kautham's PRM (connection filter, near bounce walks, timed phases; experts.own.kautham_prm)"),
-    PlannerInfo("KPIECE1", last_valid=True),
-    PlannerInfo("BKPIECE1", last_valid=True),
-    PlannerInfo("LBKPIECE1", last_valid=True),
+    PlannerInfo("KPIECE1", last_valid=True, samples_near=True),
+    PlannerInfo("BKPIECE1", last_valid=True, samples_near=True),
+    PlannerInfo("LBKPIECE1", last_valid=True, samples_near=True),
     PlannerInfo("FMT"),
     PlannerInfo("BFMT"),
     # ours (experts/own): OMPL's algorithms that the wheel does not construct

@@ -46,6 +46,8 @@ def _ompl_row(kname: str, target: str, note: str) -> dict:
     ignores = _OWN_VARIANTS.get(target, []) + ["_Speed Factor", "Cspace Drawn"]
     if target in _ROADMAP:
         honours.append(_SAMPLER)
+    if spec.info.samples_near:  # the rotation of a near-state draw, as Kautham's sampler bounds it
+        honours.append("<WeightSE3 rho_t rho_r>")
     runs = f"mjxplan {target}" if spec.info.impl else f"OMPL {target}"
     if spec.info.impl and not spec.info.planner_class().incremental:  # these grow a fresh tree for every query
         honours.remove("_Incremental (0/1)")

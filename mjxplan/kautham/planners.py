@@ -12,6 +12,8 @@ sets `<Parameter name="...">value</Parameter>`s. Kautham's own names map as:
   minValidPathFraction    -> params min_valid_path_fraction
   failedExpansionScoreFactor -> params failed_expansion_score_factor
   Cell Size               -> params cell_size (KPIECE: every projection axis; negative: OMPL's extent/20)
+  <WeightSE3 rho_t rho_r> -> the KPIECE family's near-state draws move the rotation at most range/rho_r, as
+                             Kautham's sampler does (experts.ompl_expert.kautham_rotation_weight)
   Optimize none(0)/dist(1)/clear(2)/PMD(3) = 1 -> objective path_length
   <SynergyTree synergyTree=file> -> params synergy_tree (the FOS planners; path resolved beside the problem)
   PMD Bias, Time Step     -> params pmd_bias, time_step (FOSRRT)
