@@ -34,7 +34,8 @@ def kautham_rotation_weight(scene) -> float | None:
     Kautham (`KauthamStateSampler::sampleUniformNear`) draws a state near another within its weighted
     metric's ball, so the rotation moves at most range/rho_r and the position range/rho_t. OMPL's compound
     sampler instead gives each subspace the range times its weight's share, and SO3 a uniform rotation
-    once that share passes pi/4: with weights 1 and rho_t/rho_r the shares are Kautham's bounds.
+    once that share passes pi/4. Weights 1 and w = rho_t/rho_r give the rotation w/(1+w) of the range and
+    the position 1/(1+w): Kautham's ratio, and about its bounds for the demos' rho_t 1 and rho_r >> 1.
     """
     w = ((scene.meta.get("kautham") or {}).get("robot") or {}).get("weight_se3")
     if scene.space.kind != "SE3" or not w:
@@ -197,7 +198,7 @@ class OmplExpert:
 
         path = self.ss.getSolutionPath()
         raw = self._path_array(path) if self._recheck else None
-        if raw is not None and not self._motions_valid(raw):
+        if raw is not None and not self._dense_valid(raw):
             return PlanResult(None, False, math.inf, time.perf_counter() - t0, "recheck_failed",
                               self.fast.checks - c0, counter[0], t_plan)
         t1 = time.perf_counter()
@@ -208,7 +209,7 @@ class OmplExpert:
             simplifier.simplify(path, self._ob.plannerNonTerminatingCondition())
         t_simp = time.perf_counter() - t1
         q = self._path_array(path)
-        if raw is not None and not self._motions_valid(q):
+        if raw is not None and not self._dense_valid(q):
             q = raw  # a shortcut the weighted validator passed and ours does not: keep the checked path
         dt = time.perf_counter() - t0
         checks = self.fast.checks - c0
@@ -220,9 +221,9 @@ class OmplExpert:
         cost = float(np.sum(self.space.distance(q[:-1], q[1:]))) if len(q) > 1 else 0.0
         return PlanResult(q, True, cost, dt, "exact", checks, counter[0], t_plan, t_simp)
 
-    def _motions_valid(self, q: np.ndarray) -> bool:
-        """Every motion of the path valid at the expert's resolution (the dense re-check's states)."""
-        return all(self.fast.motion_valid_q(a.tolist(), b.tolist()) for a, b in zip(q[:-1], q[1:]))
+    def _dense_valid(self, q: np.ndarray) -> bool:
+        """Every motion of the path valid at the expert's resolution (the dense re-check)."""
+        return len(q) < 2 or bool(self.checker.motions_valid(q[:-1], q[1:], resolution=self.config.resolution).all())
 
     def _path_array(self, path) -> np.ndarray:
         read = self.fast.read
