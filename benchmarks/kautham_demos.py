@@ -72,9 +72,9 @@ def run_one(p: Path, max_time: float | None) -> dict:
         row["time"] = round(time.perf_counter() - t0, 2)
         row["limit"] = solved.config.time_limit
         if not r.solved:
-            from mjxplan.collision.why import invalid_query_reason, unsolved_head
+            from mjxplan.collision.why import unsolved_reason, unsolved_head
 
-            why = invalid_query_reason(solved.checker, *(getattr(solved, "_query", None) or (None, None)), r.status)
+            why = unsolved_reason(solved.checker, *(getattr(solved, "_query", None) or (None, None)), r.status)
             row["reason"] = f"{unsolved_head(r.status, solved.config.time_limit)} (status {r.status}{why})"
     except UserError as e:
         row["reason"] = str(e).splitlines()[0][:200]

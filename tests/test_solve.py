@@ -62,8 +62,20 @@ def test_planner_and_parameters_from_the_file_and_overrides(tmp_path):
 def test_no_solution_exits_1_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "path.json"
     assert main(["solve", str(scene_file(tmp_path, closed=True)), "--out", str(out), "--time", "0.3"]) == 1
-    assert "no solution within 0.3 s" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "no solution within 0.3 s" in err and "Kautham" not in err  # a scene JSON: no Kautham note
     assert not out.exists()
+
+
+def test_approximate_status_says_kautham_counts_it_as_solved():
+    from types import SimpleNamespace as NS
+
+    from mjxplan.collision.why import unsolved_reason
+
+    kautham = NS(scene=NS(meta={"kautham": {"robot": {}}}))
+    assert "Kautham's trySolve reports as a solution" in unsolved_reason(kautham, None, None, "approximate")
+    assert unsolved_reason(kautham, None, None, "timeout") == ""
+    assert unsolved_reason(NS(scene=NS(meta={})), None, None, "approximate") == ""
 
 
 @pytest.mark.parametrize("extra, msg", [

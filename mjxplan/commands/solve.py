@@ -70,13 +70,13 @@ def run(args) -> int:
                             params=_params(args.param), iterations=args.iterations)
     r = problem.result
     if not r.solved:
-        from ..collision.why import invalid_query_reason, unsolved_head
+        from ..collision.why import unsolved_reason, unsolved_head
 
         q = getattr(problem, "_query", None) or (None, None)  # the query the planner was given
         name = (getattr(getattr(problem, "control_config", None), "planner", None)
                 or getattr(problem, "grid_planner", None) or problem.config.planner)  # the planner that ran
         print(f"mjxplan solve: {unsolved_head(r.status, problem.config.time_limit)} "
-              f"({name}, status {r.status}{invalid_query_reason(problem.checker, *q, r.status)})",
+              f"({name}, status {r.status}{unsolved_reason(problem.checker, *q, r.status)})",
               file=sys.stderr)
         return 1
     path = r.path
