@@ -52,3 +52,15 @@ def test_ros_config_and_bad_benchmarks_are_one_line(tmp_path, capsys):
     assert main(["benchmark", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "file not found" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()  # nothing written
+
+
+def test_taskfile_and_ros_config_given_to_solve_say_what_they_are(tmp_path, capsys):
+    # Kautham's demo folders keep taskfiles (<Task>) and ROS configs (<Config>) beside their problems
+    task, cfg = tmp_path / "taskfile_kthconfig.xml", tmp_path / "kthconfig.xml"
+    task.write_text('<?xml version="1.0"?>\n<Task name="p.xml"><Transit><Conf> 0 0 </Conf></Transit></Task>')
+    cfg.write_text("<Config><Problemfiles/></Config>")
+    for f, what in ((task, "a Kautham taskfile"), (cfg, "ROS <Config>")):
+        assert main(["solve", str(f), "--out", str(tmp_path / "p.json")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and what in err[0] and "Traceback" not in err[0]
+    assert not (tmp_path / "p.json").exists()

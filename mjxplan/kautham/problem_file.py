@@ -100,6 +100,9 @@ def load(path, models_dir=None) -> Scene:
     if root.tag == "Config":
         raise UserError(f"{source}: a Kautham ROS <Config> file (settings of Kautham's ROS node), not a problem; "
                         "mjxplan does not run ROS configurations")
+    if root.tag == "Task":
+        raise UserError(f"{source}: a Kautham taskfile (a planned path, <Task>), not a problem; open the problem "
+                        "it was planned in (`mjxplan decode` writes the two side by side)")
     if root.tag != "Problem":
         raise UserError(f"{source}: expected a <Problem> root element, found <{root.tag}>")
     mdir = Path(models_dir) if models_dir else find_models_dir(path)
