@@ -4,7 +4,8 @@
 #   bash benchmarks/gpu_session.sh planner   # neural planner + training, then the primitive checker (~8 min)
 #   bash benchmarks/gpu_session.sh roadmap   # the roadmap expert's generation figures (~9 min)
 #   bash benchmarks/gpu_session.sh all       # when one call is all the device time allows: the planner, then
-#                                            # the roadmap's first steps, then the checker, inside 580 s
+#                                            # the roadmap's first steps, then the checker, inside GPU_SECONDS
+#                                            # (default 580)
 #
 # Carry `.whl` (cp312 wheels: mujoco, mujoco-mjx, ompl, trimesh, pycollada, ...) and, for `planner`, `.gpuwork`
 # (a trained params-only checkpoint `ckpt` and its `native` folder, so the planner skips its build stage);
@@ -24,13 +25,14 @@ case "${1:-}" in
     timeout 110 python3 benchmarks/gpu_primitive.py 2>&1 | tee "$OUT/primitive.log" ;;
   roadmap)
     timeout 570 python3 benchmarks/gpu_roadmap.py 2>&1 | tee "$OUT/roadmap.log" ;;
-  all)
-    timeout 300 python3 benchmarks/gpu_planner.py --model .gpuwork/ckpt --data .gpuwork/native --plan-timeout 180 \
-      2>&1 | tee "$OUT/planner.log"
-    left=$((520 - SECONDS))
+  all)  # GPU_SECONDS (default 580): the call's whole time
+    total=${GPU_SECONDS:-580}
+    timeout $((total * 52 / 100)) python3 benchmarks/gpu_planner.py --model .gpuwork/ckpt --data .gpuwork/native \
+      --plan-timeout $((total * 31 / 100)) 2>&1 | tee "$OUT/planner.log"
+    left=$((total - 60 - SECONDS))
     [ "$left" -gt 60 ] && timeout "$left" python3 benchmarks/gpu_roadmap.py --budget $((left - 120)) 2>&1 \
       | tee "$OUT/roadmap.log"
-    left=$((575 - SECONDS))
+    left=$((total - 5 - SECONDS))
     [ "$left" -gt 20 ] && timeout "$left" python3 benchmarks/gpu_primitive.py --log2-sizes 20,22,24 --repeats 3 \
       2>&1 | tee "$OUT/primitive.log" ;;
   *) echo "usage: bash benchmarks/gpu_session.sh planner|roadmap|all" >&2; exit 2 ;;
