@@ -50,9 +50,9 @@ def unsolved_reason(checker, start, goal, status: str) -> str:
     """'; start collides: link a with obstacle b' for an invalid_start / invalid_goal status, what an
     approximate status means to a Kautham user, else ''."""
     if status == "approximate":  # OMPL's PlannerStatus is true for approximate solutions too
-        kautham = checker is not None and bool(getattr(checker, "scene", None) and checker.scene.meta.get("kautham"))
-        return ("; OMPL found only an approximate path, which Kautham's trySolve reports as a solution"
-                if kautham else "")
+        meta = getattr(getattr(checker, "scene", None), "meta", None) or {}
+        return "; OMPL found only an approximate path, which Kautham's trySolve reports as a solution" \
+            if meta.get("kautham") else ""
     which = {"invalid_start": ("start", start), "invalid_goal": ("goal", goal)}.get(status)
     if which is None or which[1] is None:
         return ""
