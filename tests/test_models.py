@@ -60,6 +60,28 @@ def test_inventor_face_sets_become_separate_meshes():
     assert np.allclose(pyr.vertices.max(0), (1.2, 1.2, 0.2))
 
 
+
+def test_an_inventor_face_set_of_several_parts_collides_part_by_part(tmp_path):
+    """Kautham collides a face set's triangles: two solids drawn in one IndexedFaceSet are two hulls, not one."""
+    from mjxplan.collision.checker import Checker
+    from mjxplan.scene import Obstacle, Robot, Scene, box
+    from mjxplan.spaces import Space
+
+    tet = [0, 2, 1, -1, 0, 1, 3, -1, 0, 3, 2, -1, 1, 2, 3, -1]
+    f = tmp_path / "two.wrl"
+    f.write_text("#VRML V1.0 ascii\nSeparator { Coordinate3 { point [ 0 0 0, 0.2 0 0, 0 0.2 0, 0 0 0.2,"
+                 " 1 1 0, 1.2 1 0, 1 1.2 0, 1 1 0.2 ] }\n"
+                 f"IndexedFaceSet {{ coordIndex [ {', '.join(map(str, tet + [k + 4 if k >= 0 else k for k in tet]))} ] }} }}\n")
+    (g,) = inventor.load(f)  # the reader keeps the face set whole
+    assert len(g.vertices) == 8
+    parts = models.load_geoms(f)
+    assert len(parts) == 2 and all(p.kind == "mesh" and len(p.vertices) == 4 for p in parts)
+    assert np.allclose(parts[1].vertices.min(0), (1, 1, 0)) and np.allclose(parts[1].vertices.max(0), (1.2, 1.2, 0.2))
+    robot = Robot("cube", geoms=(box((0.03, 0.03, 0.03)),), mobile="R2", base_pos=(0, 0, 0.05))
+    scene = Scene("parts", robot, (Obstacle("two", tuple(parts)),), Space("Rn", (-1, -1), (2, 2)), (-1, -1, -1), (2, 2, 2))
+    # between the two solids, inside the hull of both: free; inside a solid: colliding
+    assert Checker(scene, backend="cpu").valid(np.array([[0.6, 0.6], [0.05, 0.05]])).tolist() == [True, False]
+
 def test_inventor_primitives_and_transforms():
     text = _header("""
     Separator {

@@ -325,13 +325,13 @@ def _mesh_geom(points: np.ndarray, polys: list[list[int]], st: _State, name: str
     v = points[used]
     if len(v) < 3:
         return None
-    v = _thicken(v)
+    v = thicken(v)
     g = geom_from_affine("mesh", None, st.M, vertices=v, faces=np.array(tris) if len(v) == len(used) else None,
                          rgba=st.rgba, name=name)
     return g
 
 
-def _thicken(v: np.ndarray) -> np.ndarray:
+def thicken(v: np.ndarray) -> np.ndarray:
     """Give a flat point set a little thickness so that it has a convex volume.
 
     Kautham collides surfaces; MuJoCo needs convex solids. A planar face set

@@ -5,6 +5,7 @@ import io
 import logging
 import re
 import struct
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -22,11 +23,12 @@ MAX_SPLIT = 256  # a mesh with more connected parts than this is kept whole (a v
 
 
 def load_geoms(path, source: str | None = None) -> list[Geom]:
-    """Shapes of a mesh file in the file's frame: Inventor primitives kept, other formats as meshes."""
+    """Shapes of a mesh file in the file's frame: Inventor primitives kept, other formats as meshes; each
+    connected part of a mesh (an Inventor face set's too) is a shape of its own, since its hull collides."""
     path = Path(path)
     kind = sniff(path)
     if kind == "inventor":
-        geoms = inventor.load(path)
+        geoms = [part for g in inventor.load(path) for part in _face_set_parts(g, path)]
     elif kind == "mesh":
         geoms = [Geom("mesh", vertices=v, faces=f, name=f"{path.stem}{i}") for i, (v, f) in enumerate(_read_mesh(path))]
     else:
@@ -34,6 +36,26 @@ def load_geoms(path, source: str | None = None) -> list[Geom]:
     if not geoms:
         raise UserError(f"{source or path}: {path.name} holds no shapes")
     return geoms
+
+
+def _face_set_parts(g: Geom, path: Path) -> list[Geom]:
+    """An Inventor face set split as the other formats' meshes are (`_split_parts`).
+
+    Kautham collides a face set's triangles; one hull over its parts (an F16's wings and tail drawn in
+    one IndexedFaceSet) would fill the space between them.
+    """
+    if g.kind != "mesh" or g.faces is None or len(g.faces) < 2:
+        return [g]
+    import trimesh
+
+    parts = _split_parts(trimesh.Trimesh(g.vertices, g.faces, process=False), path)
+    if len(parts) == 1:
+        return [g]
+    out = []
+    for i, (v, f) in enumerate(parts):
+        t = inventor.thicken(v)  # a part may be one flat polygon
+        out.append(replace(g, vertices=t, faces=f if len(t) == len(v) else None, name=f"{g.name}_{i}"))
+    return out
 
 
 def load_mesh(path) -> list[tuple[np.ndarray, np.ndarray]]:
