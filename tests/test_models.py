@@ -69,13 +69,16 @@ def test_an_inventor_face_set_of_several_parts_collides_part_by_part(tmp_path):
 
     tet = [0, 2, 1, -1, 0, 1, 3, -1, 0, 3, 2, -1, 1, 2, 3, -1]
     f = tmp_path / "two.wrl"
+    # a third solid lies inside the first: its hull adds no contact, so it is left out
+    index = tet + [k + 4 if k >= 0 else k for k in tet] + [k + 8 if k >= 0 else k for k in tet]
     f.write_text("#VRML V1.0 ascii\nSeparator { Coordinate3 { point [ 0 0 0, 0.2 0 0, 0 0.2 0, 0 0 0.2,"
-                 " 1 1 0, 1.2 1 0, 1 1.2 0, 1 1 0.2 ] }\n"
-                 f"IndexedFaceSet {{ coordIndex [ {', '.join(map(str, tet + [k + 4 if k >= 0 else k for k in tet]))} ] }} }}\n")
+                 " 1 1 0, 1.2 1 0, 1 1.2 0, 1 1 0.2, 0.01 0.01 0.01, 0.05 0.01 0.01, 0.01 0.05 0.01, 0.01 0.01 0.05 ] }\n"
+                 f"IndexedFaceSet {{ coordIndex [ {', '.join(map(str, index))} ] }} }}\n")
     (g,) = inventor.load(f)  # the reader keeps the face set whole
-    assert len(g.vertices) == 8
+    assert len(g.vertices) == 12
     parts = models.load_geoms(f)
     assert len(parts) == 2 and all(p.kind == "mesh" and len(p.vertices) == 4 for p in parts)
+    assert np.allclose(parts[0].vertices.max(0), (0.2, 0.2, 0.2))  # the outer solid, not the inner
     assert np.allclose(parts[1].vertices.min(0), (1, 1, 0)) and np.allclose(parts[1].vertices.max(0), (1.2, 1.2, 0.2))
     robot = Robot("cube", geoms=(box((0.03, 0.03, 0.03)),), mobile="R2", base_pos=(0, 0, 0.05))
     scene = Scene("parts", robot, (Obstacle("two", tuple(parts)),), Space("Rn", (-1, -1), (2, 2)), (-1, -1, -1), (2, 2, 2))
