@@ -137,7 +137,7 @@ def test_inventor_errors_name_file_and_line(body, msg):
 
 
 def test_inventor_rejects_other_formats():
-    for text, msg in (("#VRML V2.0 utf8\nTransform {}", "VRML 2.0"), ("solid x", "not an Inventor file"),
+    for text, msg in (("#VRML V3.0 utf8\nTransform {}", "unsupported VRML version"), ("solid x", "not an Inventor file"),
                       ("#Inventor V2.1 binary\n", "binary")):
         with pytest.raises(UserError, match=msg):
             inventor.parse(text, "x.iv")

@@ -1,30 +1,37 @@
-"""Open Inventor 2.1 ASCII (and VRML 1.0) reader and writer, for Kautham's models.
+"""Open Inventor 2.1, VRML 1.0 and VRML 2.0 ASCII reader and Inventor writer, for Kautham's models.
 
-Kautham describes most robots and obstacles as Inventor scene graphs. The
-reader walks the graph with Inventor's semantics (transforms post-multiply
-the current matrix, ``Separator`` scopes the state, ``DEF``/``USE`` share
-nodes) and returns one `Geom` per shape node, posed in the file's frame:
+Kautham describes most robots and obstacles as Inventor scene graphs (read
+through Coin, which also reads VRML). The reader walks the graph with
+Inventor's semantics (transforms post-multiply the current matrix,
+``Separator`` scopes the state, ``DEF``/``USE`` share nodes) and returns one
+`Geom` per shape node, posed in the file's frame:
 
   Cube {width height depth}      -> box (half sizes), or a mesh under shear
   Sphere {radius}                -> sphere (ellipsoid under non-uniform scale)
   Cylinder {radius height}       -> cylinder (Inventor's axis is +y, MuJoCo's +z)
   Cone {bottomRadius height}     -> convex mesh
-  Coordinate3 + IndexedFaceSet   -> one mesh per face set (coordIndex, -1 ends a face)
-  Coordinate3 + FaceSet          -> one mesh per face set (numVertices)
+  Coordinate3 + IndexedFaceSet   -> one mesh per face set (coordIndex, -1 ends a face); also
+                                    FaceSet, the triangle-strip sets and a shape's vertexProperty
+  File {name} / WWWInline {name} -> the named file's shapes, in the current state
+
+VRML 2.0 (``#VRML V2.0 utf8``) nests the same shapes as fields: ``Transform``
+and the other grouping nodes scope their ``children``, ``Shape`` pairs an
+``appearance`` with a ``geometry`` (``Box {size}``, ``IndexedFaceSet`` with its
+``coord``), ``Inline {url}`` reads a file. Coin's VRML nodes inside an Inventor
+file (``VRMLTransform``, ``VRMLCylinder``, ...) are read with VRML 2.0's rules.
 
 Appearance nodes set the colour (Material diffuseColor/transparency,
-BaseColor); lights, cameras, hints, normals, textures, lines and text are
-ignored (they have no volume); any other node is an error naming the file,
-so that a model is never silently half read. A file is recognised by its
-header (``#Inventor V2.1 ascii`` or ``#VRML V1.0 ascii``), whatever its
-extension; text that is not UTF-8 is read as Latin-1.
+BaseColor); lights, cameras, hints, normals, textures, lines, text, sensors and
+interpolators are ignored (they have no volume); any other node is an error
+naming the file, so that a model is never silently half read. A file is
+recognised by its header, whatever its extension; text that is not UTF-8 is
+read as Latin-1.
 
 `dumps(geoms)` writes geoms back as an Inventor file that `parse` reads to
 the same shapes (floats written with `repr`, so the round trip is exact).
 """
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import numpy as np
@@ -32,10 +39,9 @@ import numpy as np
 from ..errors import UserError
 from ..rotations import axis_angle_quat, mat_to_quat, quat_axis_angle, quat_to_mat  # noqa: F401 (re-exported)
 from ..scene import IDENTITY, Geom
+from .scene_graph import Node, Parser
 
-HEADERS = ("#Inventor V2", "#VRML V1.0")
-_TOKEN = re.compile(r'#[^\n]*|"(?:[^"\\]|\\.)*"|[{}\[\](),|]|[^\s{}\[\](),|"#]+')
-_NUMBER = re.compile(r"^[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?$|^0[xX][0-9a-fA-F]+$")
+HEADERS = ("#Inventor V2", "#VRML V1.0", "#VRML V2.0")
 # Nodes without volume or without effect on collision geometry.
 IGNORED = {
     "Info", "Label", "ShapeHints", "DrawStyle", "Complexity", "Normal", "NormalBinding", "MaterialBinding",
@@ -44,6 +50,17 @@ IGNORED = {
     "Font", "Environment", "PickStyle", "IndexedLineSet", "LineSet", "PointSet", "AsciiText", "Text2", "Text3",
     "WWWInline", "Callback", "EventCallback", "Background", "NavigationInfo", "Viewpoint", "FontStyle",
 }
+# VRML 2.0's own nodes (read by `_walk_vrml2`); its Material and shapes are Inventor's (`SHARED`).
+VRML2_GROUPS = {"Transform", "Group", "Anchor", "Billboard", "Collision", "Switch", "LOD"}
+VRML2_IGNORED = {
+    "WorldInfo", "Viewpoint", "NavigationInfo", "Background", "Fog", "DirectionalLight", "PointLight", "SpotLight",
+    "Sound", "AudioClip", "TimeSensor", "TouchSensor", "PlaneSensor", "SphereSensor", "CylinderSensor",
+    "ProximitySensor", "VisibilitySensor", "ColorInterpolator", "CoordinateInterpolator", "NormalInterpolator",
+    "OrientationInterpolator", "PositionInterpolator", "ScalarInterpolator", "Script", "IndexedLineSet", "PointSet",
+    "Text", "FontStyle", "Color", "Normal", "TextureCoordinate", "ImageTexture", "PixelTexture", "MovieTexture",
+    "TextureTransform",
+}
+SHARED = {"Material", "Cylinder", "Sphere", "Cone", "IndexedFaceSet"}
 GROUPS = {"Separator", "Group", "TransformSeparator", "Switch", "LOD", "LevelOfDetail", "WWWAnchor",
           "Selection", "Annotation"}
 UNITS = {"METERS": 1.0, "CENTIMETERS": 1e-2, "MILLIMETERS": 1e-3, "MICROMETERS": 1e-6, "MICRONS": 1e-6,
@@ -54,8 +71,6 @@ UNITS = {"METERS": 1.0, "CENTIMETERS": 1e-2, "MILLIMETERS": 1e-3, "MICROMETERS":
 # ---------------------------------------------------------------------------
 # small rigid-transform helpers (wxyz quaternions, 4x4 column-vector matrices)
 # (quaternion functions live in mjxplan.rotations)
-
-MAX_DEPTH = 200  # scene graphs nest a few levels; thousands is an attack on the recursive parser
 
 
 def rigid(pos=(0, 0, 0), quat=IDENTITY) -> np.ndarray:
@@ -138,6 +153,7 @@ def primitive_mesh(kind: str, size) -> tuple[np.ndarray, np.ndarray]:
 # ---------------------------------------------------------------------------
 # reading
 
+
 def read_text(path) -> str:
     """File text as UTF-8, or Latin-1 where it is not valid UTF-8."""
     try:
@@ -151,7 +167,7 @@ def read_text(path) -> str:
 
 
 def is_inventor(path) -> bool:
-    """True when the file starts with an Inventor 2.x or VRML 1.0 header."""
+    """True when the file starts with an Inventor 2.x, VRML 1.0 or VRML 2.0 header."""
     try:
         with open(path, "rb") as f:
             head = f.read(64).lstrip(b"\xef\xbb\xbf")
@@ -160,123 +176,7 @@ def is_inventor(path) -> bool:
     return any(head.startswith(h.encode()) for h in HEADERS)
 
 
-class _Node:
-    __slots__ = ("type", "fields", "children", "line")
-
-    def __init__(self, type_: str, line: int):
-        self.type, self.fields, self.children, self.line = type_, {}, [], line
-
-
-class _Parser:
-    def __init__(self, text: str, source: str):
-        self.source = source
-        self.tokens: list[tuple[str, int]] = [(m.group(0), m.start()) for m in _TOKEN.finditer(text)
-                                              if not m.group(0).startswith("#")]
-        self.text = text
-        self.i = 0
-        self.defs: dict[str, _Node] = {}
-
-    def line_of(self, pos: int) -> int:
-        return self.text.count("\n", 0, pos) + 1
-
-    def err(self, msg: str, pos: int | None = None) -> UserError:
-        if pos is None:
-            pos = self.tokens[min(self.i, len(self.tokens) - 1)][1] if self.tokens else 0
-        return UserError(f"{self.source}: line {self.line_of(pos)}: {msg}")
-
-    def peek(self, k: int = 0) -> str | None:
-        j = self.i + k
-        return self.tokens[j][0] if j < len(self.tokens) else None
-
-    def next(self) -> str:
-        if self.i >= len(self.tokens):
-            raise self.err("unexpected end of file")
-        tok = self.tokens[self.i][0]
-        self.i += 1
-        return tok
-
-    def expect(self, tok: str) -> None:
-        got = self.next()
-        if got != tok:
-            raise self.err(f"expected {tok!r}, found {got!r}", self.tokens[self.i - 1][1])
-
-    def parse_file(self) -> list[_Node]:
-        nodes = []
-        while self.peek() is not None:
-            nodes.append(self.parse_node())
-        return nodes
-
-    def parse_node(self) -> _Node:
-        pos = self.tokens[self.i][1] if self.i < len(self.tokens) else 0
-        self.depth = getattr(self, "depth", 0) + 1
-        if self.depth > MAX_DEPTH:  # Python's own recursion limit would otherwise end it with a traceback
-            raise self.err(f"nodes nested deeper than {MAX_DEPTH} levels", pos)
-        try:
-            return self._parse_node(pos)
-        finally:
-            self.depth -= 1
-
-    def _parse_node(self, pos: int) -> _Node:
-        tok = self.next()
-        if tok == "USE":
-            name = self.next()
-            if name not in self.defs:
-                raise self.err(f"USE of undefined node {name!r}", pos)
-            return self.defs[name]
-        name = None
-        if tok == "DEF":
-            name, tok = self.next(), self.next()
-        if not re.match(r"^[A-Za-z_][\w]*$", tok):
-            raise self.err(f"expected a node type, found {tok!r}", pos)
-        node = _Node(tok, self.line_of(pos))
-        if name is not None:
-            self.defs[name] = node
-        self.expect("{")
-        while True:
-            t = self.peek()
-            if t is None:
-                raise self.err(f"unclosed {{ of {node.type} node (line {node.line})")
-            if t == "}":
-                self.i += 1
-                return node
-            if t in ("DEF", "USE") or self.peek(1) == "{":
-                node.children.append(self.parse_node())
-                continue
-            self.i += 1
-            if t == "fields" and self.peek() == "[":  # extension-node field declarations
-                self._list()
-                continue
-            node.fields[t] = self._value()
-
-    def _list(self) -> list[str]:
-        self.expect("[")
-        out = []
-        while True:
-            t = self.next()
-            if t == "]":
-                return out
-            if t != ",":
-                out.append(t)
-
-    def _value(self) -> list[str]:
-        t = self.peek()
-        if t == "[":
-            return self._list()
-        if t == "(":
-            out = []
-            self.i += 1
-            while (t := self.next()) != ")":
-                out.append(t)
-            return out
-        out = []
-        while self.peek() is not None and _NUMBER.match(self.peek()):
-            out.append(self.next())
-        if not out and self.peek() not in (None, "{", "}", "[", "]"):
-            out.append(self.next())
-        return out
-
-
-def _floats(node: _Node, field: str, n: int | None, default, source: str) -> np.ndarray:
+def _floats(node: Node, field: str, n: int | None, default, source: str) -> np.ndarray:
     if field not in node.fields:
         return np.asarray(default, dtype=float)
     vals = node.fields[field]
@@ -289,6 +189,13 @@ def _floats(node: _Node, field: str, n: int | None, default, source: str) -> np.
     return arr
 
 
+def _points(node: Node, field: str, source: str) -> np.ndarray:
+    pts = _floats(node, field, None, [], source)
+    if len(pts) % 3:
+        raise UserError(f"{source}: line {node.line}: {node.type}.{field} needs x y z triples")
+    return pts.reshape(-1, 3)
+
+
 class _State:
     __slots__ = ("M", "rgba", "coords")
 
@@ -299,7 +206,15 @@ class _State:
         return _State(self.M.copy(), self.rgba, self.coords)
 
 
-def _faces_from_index(idx: np.ndarray, nverts: int, node: _Node, source: str) -> list[list[int]]:
+class _File:
+    """What the walk knows of the file it is in: its name, dialect, folder and the files that include it."""
+    __slots__ = ("source", "vrml2", "folder", "including")
+
+    def __init__(self, source: str, vrml2: bool, folder: Path | None, including: tuple):
+        self.source, self.vrml2, self.folder, self.including = source, vrml2, folder, including
+
+
+def _faces_from_index(idx: np.ndarray, nverts: int, node: Node, source: str) -> list[list[int]]:
     faces, cur = [], []
     for k in idx.astype(np.int64):
         if k < 0:
@@ -309,14 +224,19 @@ def _faces_from_index(idx: np.ndarray, nverts: int, node: _Node, source: str) ->
         else:
             if k >= nverts:
                 raise UserError(f"{source}: line {node.line}: {node.type}.coordIndex {k} is out of range "
-                                f"(Coordinate3 has {nverts} points)")
+                                f"(the coordinates have {nverts} points)")
             cur.append(int(k))
     if len(cur) >= 3:
         faces.append(cur)
     return faces
 
 
-def _mesh_geom(points: np.ndarray, polys: list[list[int]], st: _State, name: str, node: _Node, source: str):
+def _strip_triangles(strips: list[list[int]]) -> list[list[int]]:
+    return [[s[j], s[j + 1], s[j + 2]] if j % 2 == 0 else [s[j + 1], s[j], s[j + 2]]
+            for s in strips for j in range(len(s) - 2)]
+
+
+def _mesh_geom(points: np.ndarray, polys: list[list[int]], st: _State, name: str):
     if not polys:
         return None
     used = sorted({k for p in polys for k in p})
@@ -326,9 +246,8 @@ def _mesh_geom(points: np.ndarray, polys: list[list[int]], st: _State, name: str
     if len(v) < 3:
         return None
     v = thicken(v)
-    g = geom_from_affine("mesh", None, st.M, vertices=v, faces=np.array(tris) if len(v) == len(used) else None,
-                         rgba=st.rgba, name=name)
-    return g
+    return geom_from_affine("mesh", None, st.M, vertices=v, faces=np.array(tris) if len(v) == len(used) else None,
+                            rgba=st.rgba, name=name)
 
 
 def thicken(v: np.ndarray) -> np.ndarray:
@@ -346,33 +265,152 @@ def thicken(v: np.ndarray) -> np.ndarray:
     return np.concatenate([v, v + 1e-3 * extent * n / np.linalg.norm(n)])
 
 
-def parse(text: str, source: str = "<inventor>") -> list[Geom]:
-    """Shapes of an Inventor 2.1 / VRML 1.0 ASCII scene graph, in the file's frame."""
+def _roots(text: str, source: str) -> tuple[list[Node], bool]:
     head = text.lstrip("\ufeff").lstrip()
-    if head.startswith("#VRML V2") or head.startswith("#VRML V2.0"):
-        raise UserError(f"{source}: VRML 2.0 is not supported (convert it to Inventor 2.1 or STL/OBJ)")
     if not any(head.startswith(h) for h in HEADERS):
+        if head.startswith("#VRML"):
+            raise UserError(f"{source}: unsupported VRML version {head.split(chr(10), 1)[0]!r} (VRML 1.0 and 2.0 are read)")
         raise UserError(f"{source}: not an Inventor file (expected a '#Inventor V2.1 ascii' header)")
     if head.split("\n", 1)[0].split()[-1:] == ["binary"]:
         raise UserError(f"{source}: binary Inventor files are not supported (save it as ASCII)")
-    p = _Parser(text, source)
-    roots = p.parse_file()
+    return Parser(text, source).parse_file(), head.startswith("#VRML V2")
+
+
+def parse(text: str, source: str = "<inventor>", folder=None) -> list[Geom]:
+    """Shapes of an Inventor 2.1 / VRML 1.0 / VRML 2.0 ASCII scene graph, in the file's frame.
+
+    `folder` resolves the files that ``File``, ``WWWInline`` and ``Inline`` nodes name."""
+    return _parse(text, source, None if folder is None else Path(folder), ())
+
+
+def _parse(text: str, source: str, folder: Path | None, including: tuple) -> list[Geom]:
+    roots, vrml2 = _roots(text, source)
+    here = _File(source, vrml2, folder, including)
     out: list[Geom] = []
     st = _State(np.eye(4), None, np.zeros((0, 3)))
     for root in roots:
-        _walk(root, st, out, source, set())
+        _walk(root, st, out, here, set())
     return out
 
 
 def load(path) -> list[Geom]:
-    """Shapes of an Inventor file on disk (see `parse`)."""
-    return parse(read_text(path), str(path))
+    """Shapes of an Inventor or VRML file on disk (see `parse`)."""
+    path = Path(path)
+    return _parse(read_text(path), str(path), path.parent, (path.resolve(),))
 
 
-def _walk(node: _Node, st: _State, out: list[Geom], source: str, stack: set) -> None:
-    t = node.type
+MAX_INCLUDES = 16  # nested File/Inline levels
+
+
+def _include(refs: list[str], node: Node, st: _State, out: list[Geom], here: _File) -> None:
+    """Walk the file that a File / WWWInline / Inline node names, in the current state."""
+    where = f"{here.source}: line {node.line}: {node.type}"
+    refs = [r.strip('"') for r in refs if r.strip('"')]
+    if not refs:
+        raise UserError(f"{where} names no file")
+    if here.folder is None:
+        raise UserError(f"{where} names {refs[0]!r}; read the model from its file so that the name can be resolved")
+    local = [here.folder / r for r in refs if "://" not in r or r.startswith("file://")]
+    path = next((p for p in (Path(str(q).replace("file://", "")) for q in local) if p.is_file()), None)
+    if path is None:
+        raise UserError(f"{where} names {refs[0]!r}, which is not a file beside {here.source} (only local files are read)")
+    path = path.resolve()
+    if path in here.including or len(here.including) >= MAX_INCLUDES:
+        raise UserError(f"{where}: {path.name} includes itself, or files nest deeper than {MAX_INCLUDES} levels")
+    roots, vrml2 = _roots(read_text(path), str(path))
+    there = _File(str(path), vrml2, path.parent, here.including + (path,))
+    for root in roots:
+        _walk(root, st, out, there, set())
+
+
+def _material(node: Node, st: _State, source: str) -> None:
+    if node.type in ("BaseColor", "VRMLBaseColor"):
+        col, alpha = _floats(node, "rgb", None, [0.8, 0.8, 0.8], source), 1.0
+    else:
+        col = _floats(node, "diffuseColor", None, [0.8, 0.8, 0.8], source)
+        alpha = 1.0 - float(_floats(node, "transparency", None, [0.0], source)[:1].sum())
+    if len(col) >= 3:
+        st.rgba = (float(col[0]), float(col[1]), float(col[2]), float(np.clip(alpha, 0.0, 1.0)))
+
+
+def _linked(node: Node, field: str) -> Node | None:
+    nodes = node.links.get(field) or []
+    return nodes[0] if nodes else None
+
+
+def _coords(node: Node, st: _State, source: str) -> np.ndarray:
+    """A vertex shape's points: its own vertexProperty (Inventor) or coord (VRML 2.0) node, else the state's."""
+    for field, points in (("vertexProperty", "vertex"), ("coord", "point")):
+        if (c := _linked(node, field)) is not None:
+            return _points(c, points, source)
+    return st.coords
+
+
+def _transform(f, scale_field: str) -> np.ndarray:
+    """T C R SR S SR^-1 C^-1: Inventor's Transform and VRML 2.0's, which differ in the scale's field name."""
+    r, so = f("rotation", 4, [0, 0, 1, 0]), f("scaleOrientation", 4, [0, 0, 1, 0])
+    C, SO = _translate(f("center", 3, [0, 0, 0])[:3]), rigid(quat=axis_angle_quat(so[:3], so[3]))
+    return (_translate(f("translation", 3, [0, 0, 0])[:3]) @ C @ rigid(quat=axis_angle_quat(r[:3], r[3])) @ SO
+            @ _scale(f(scale_field, 3, [1, 1, 1])[:3]) @ np.linalg.inv(SO) @ np.linalg.inv(C))
+
+
+def _walk_vrml2(t: str, node: Node, st: _State, out: list[Geom], here: _File, stack: set) -> None:
+    """A VRML 2.0 node (or Coin's VRML-prefixed one inside an Inventor file): its children are fields."""
+    source = here.source
+    f = lambda field, n, default: _floats(node, field, n, default, source)  # noqa: E731
+    if t in VRML2_GROUPS:
+        kids = node.links.get("children", [])
+        if t == "Switch":
+            which, choice = int(f("whichChoice", 1, [-1])[0]), node.links.get("choice", [])
+            kids = [choice[which]] if 0 <= which < len(choice) else []
+        elif t == "LOD":
+            kids = node.links.get("level", [])[:1]  # the most detailed level
+        inner = st.copy()
+        if t == "Transform":
+            inner.M = inner.M @ _transform(f, "scale")
+        for c in kids:
+            _walk(c, inner, out, here, stack)
+    elif t == "Shape":
+        inner = st.copy()
+        if (app := _linked(node, "appearance")) is not None:
+            _walk(app, inner, out, here, stack)
+        if (geo := _linked(node, "geometry")) is not None:
+            _walk(geo, inner, out, here, stack)
+    elif t == "Appearance":
+        if (mat := _linked(node, "material")) is not None:
+            _material(mat, st, source)
+    elif t == "Coordinate":
+        st.coords = _points(node, "point", source)
+    elif t == "Box":
+        size = f("size", 3, [2, 2, 2])[:3] / 2
+        if min(size) <= 0:
+            raise UserError(f"{source}: line {node.line}: Box sizes must be positive")
+        out.append(geom_from_affine("box", size, st.M, rgba=st.rgba, name=f"Box{len(out)}"))
+    elif t == "Inline":
+        _include(node.fields.get("url", []), node, st.copy(), out, here)
+    elif t not in VRML2_IGNORED:
+        raise UserError(f"{source}: line {node.line}: unsupported VRML 2.0 node {node.type!r}")
+
+
+def _walk(node: Node, st: _State, out: list[Geom], here: _File, stack: set) -> None:
+    t, source = node.type, here.source
     if id(node) in stack:
         raise UserError(f"{source}: line {node.line}: {t} node contains itself")
+    stack.add(id(node))
+    try:
+        coin = t.startswith("VRML") and len(t) > 4  # Coin's VRML 2.0 nodes in an Inventor file
+        own = t[4:] if coin else t
+        if (coin or here.vrml2) and own not in SHARED:
+            _walk_vrml2(own, node, st, out, here, stack)
+        else:
+            _walk_shared(own, node, st, out, here, stack)
+    finally:
+        stack.discard(id(node))
+
+
+def _walk_shared(t: str, node: Node, st: _State, out: list[Geom], here: _File, stack: set) -> None:
+    """Inventor's and VRML 1.0's nodes, and the shapes and materials VRML 2.0 shares with them."""
+    source = here.source
     f = lambda field, n, default: _floats(node, field, n, default, source)  # noqa: E731
     name = f"{t}{len(out)}"
     if t in GROUPS:
@@ -383,14 +421,13 @@ def _walk(node: _Node, st: _State, out: list[Geom], source: str, stack: set) -> 
         elif t in ("LOD", "LevelOfDetail") and children:
             children = children[:1]  # the most detailed level
         inner = st.copy() if t in ("Separator", "TransformSeparator", "LOD", "LevelOfDetail", "Selection") else st
-        stack.add(id(node))
         for c in children:
-            _walk(c, inner, out, source, stack)
-        stack.discard(id(node))
+            _walk(c, inner, out, here, stack)
         if t == "TransformSeparator":  # scopes only the transform
             st.rgba, st.coords = inner.rgba, inner.coords
-        return
-    if t == "Translation":
+    elif t in ("File", "WWWInline"):  # Inventor's SoFile reads its children from the file and scopes nothing
+        _include(node.fields.get("name", []), node, st, out, here)
+    elif t == "Translation":
         st.M = st.M @ _translate(f("translation", 3, [0, 0, 0])[:3])
     elif t == "Rotation":
         r = f("rotation", 4, [0, 0, 1, 0])
@@ -408,28 +445,18 @@ def _walk(node: _Node, st: _State, out: list[Geom], source: str, stack: set) -> 
             raise UserError(f"{source}: line {node.line}: unknown Units.units {u!r}")
         st.M = st.M @ _scale(UNITS[u])
     elif t == "Transform":
-        T = _translate(f("translation", 3, [0, 0, 0])[:3])
-        r = f("rotation", 4, [0, 0, 1, 0])
-        so = f("scaleOrientation", 4, [0, 0, 1, 0])
-        C = _translate(f("center", 3, [0, 0, 0])[:3])
-        SO = rigid(quat=axis_angle_quat(so[:3], so[3]))
-        st.M = (st.M @ T @ C @ rigid(quat=axis_angle_quat(r[:3], r[3])) @ SO
-                @ _scale(f("scaleFactor", 3, [1, 1, 1])[:3]) @ np.linalg.inv(SO) @ np.linalg.inv(C))
+        st.M = st.M @ _transform(f, "scaleFactor")
     elif t == "MatrixTransform":
         m = f("matrix", 16, np.eye(4).ravel())
         st.M = st.M @ m[:16].reshape(4, 4).T  # Inventor matrices act on row vectors
     elif t == "ResetTransform":
         st.M = np.eye(4)
     elif t in ("Material", "BaseColor"):
-        col = f("diffuseColor" if t == "Material" else "rgb", None, [0.8, 0.8, 0.8])
-        alpha = 1.0 - float(f("transparency", None, [0.0])[:1].sum()) if t == "Material" else 1.0
-        if len(col) >= 3:
-            st.rgba = (float(col[0]), float(col[1]), float(col[2]), float(np.clip(alpha, 0.0, 1.0)))
+        _material(node, st, source)
     elif t == "Coordinate3":
-        pts = f("point", None, [])
-        if len(pts) % 3:
-            raise UserError(f"{source}: line {node.line}: Coordinate3.point needs x y z triples")
-        st.coords = pts.reshape(-1, 3)
+        st.coords = _points(node, "point", source)
+    elif t == "VertexProperty":  # as a property node it sets the coordinates, as Coordinate3 does
+        st.coords = _points(node, "vertex", source)
     elif t == "Cube":
         size = [f("width", 1, [2])[0] / 2, f("height", 1, [2])[0] / 2, f("depth", 1, [2])[0] / 2]
         if min(size) <= 0:
@@ -454,37 +481,31 @@ def _walk(node: _Node, st: _State, out: list[Geom], source: str, stack: set) -> 
         m = trimesh.creation.cone(radius=r, height=h, sections=24)  # base at z=0, apex at z=h
         v = np.asarray(m.vertices) - [0, 0, h / 2]
         out.append(geom_from_affine("mesh", None, st.M @ _Y_TO_Z, vertices=v, faces=m.faces, rgba=st.rgba, name=name))
-    elif t == "IndexedFaceSet":
-        idx = f("coordIndex", None, [])
-        g = _mesh_geom(st.coords, _faces_from_index(idx, len(st.coords), node, source), st, name, node, source)
+    elif t in ("IndexedFaceSet", "IndexedTriangleStripSet"):
+        pts = _coords(node, st, source)
+        polys = _faces_from_index(f("coordIndex", None, []), len(pts), node, source)
+        g = _mesh_geom(pts, _strip_triangles(polys) if t == "IndexedTriangleStripSet" else polys, st, name)
         if g is not None:
             out.append(g)
-    elif t == "FaceSet":
+    elif t in ("FaceSet", "TriangleStripSet"):
+        pts = _coords(node, st, source)
         counts = f("numVertices", None, [])
         start = int(f("startIndex", 1, [0])[0])
         polys, k = [], start
         for c in counts.astype(int):
             if c < 0:  # -1 means "all remaining"
-                c = len(st.coords) - k
-            if k + c > len(st.coords):
-                raise UserError(f"{source}: line {node.line}: FaceSet.numVertices exceeds the Coordinate3 points")
+                c = len(pts) - k
+            if k + c > len(pts):
+                raise UserError(f"{source}: line {node.line}: {t}.numVertices exceeds the coordinates' points")
             polys.append(list(range(k, k + c)))
             k += c
-        g = _mesh_geom(st.coords, polys, st, name, node, source)
-        if g is not None:
-            out.append(g)
-    elif t == "IndexedTriangleStripSet":
-        idx = f("coordIndex", None, [])
-        strips = _faces_from_index(idx, len(st.coords), node, source)
-        tris = [[s[j], s[j + 1], s[j + 2]] if j % 2 == 0 else [s[j + 1], s[j], s[j + 2]]
-                for s in strips for j in range(len(s) - 2)]
-        g = _mesh_geom(st.coords, tris, st, name, node, source)
+        g = _mesh_geom(pts, _strip_triangles(polys) if t == "TriangleStripSet" else polys, st, name)
         if g is not None:
             out.append(g)
     elif t in IGNORED:
         pass
     else:
-        raise UserError(f"{source}: line {node.line}: unsupported Inventor node {t!r}")
+        raise UserError(f"{source}: line {node.line}: unsupported Inventor node {node.type!r}")
 
 
 # ---------------------------------------------------------------------------

@@ -131,6 +131,9 @@ def _split_parts(mesh, path: Path) -> list:
     mesh: one hull over them all would fill the concavities (false self-collisions).
     """
     mesh.merge_vertices()
+    f = np.asarray(mesh.faces)
+    if len(f):  # a face shared twice or one with a repeated corner (an Inventor strip's join) hides its edges' neighbours
+        mesh.update_faces(mesh.unique_faces() & (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2]))
     pieces = mesh.split(only_watertight=False) if len(mesh.faces) else []
     if 1 < len(pieces) <= MAX_SPLIT:
         return [(np.asarray(p.vertices), np.asarray(p.faces)) for p in pieces]
@@ -204,5 +207,5 @@ def sniff(path: Path) -> str:
     if path.suffix.lower() in MESH_SUFFIXES:
         return "mesh"
     if text.startswith(b"#VRML"):
-        raise UserError(f"{path}: VRML 2.0 is not supported (Inventor 2.1 / VRML 1.0 ASCII, STL, OBJ or DAE are)")
+        raise UserError(f"{path}: unsupported VRML version (Inventor 2.1 / VRML 1.0 / VRML 2.0 ASCII, STL, OBJ or DAE are)")
     raise UserError(f"{path}: unknown model format (expected URDF, MJCF, Inventor, STL, OBJ or DAE)")
