@@ -132,3 +132,22 @@ def test_vrml_errors_are_one_line_naming_file_and_line(tmp_path, body, msg):
 def test_an_include_in_text_without_a_folder_says_so():
     with pytest.raises(UserError, match="read the model from its file"):
         inventor.parse('#Inventor V2.1 ascii\nSeparator { File { name "x.iv" } }', "text.iv")
+
+
+def test_render_draws_a_model_file_as_it_collides(tmp_path, capsys):
+    from mjxplan.cli import main
+
+    tet = "0 2 1 -1 0 1 3 -1 0 3 2 -1 1 2 3 -1"
+    f = tmp_path / "two.wrl"
+    f.write_text(VRML2 + "Shape { geometry IndexedFaceSet { coord Coordinate { point [ 0 0 0, 1 0 0, 0 1 0, 0 0 1,"
+                 " 3 0 0, 4 0 0, 3 1 0, 3 0 1 ] } coordIndex [ " + tet + " "
+                 + " ".join(str(int(k) + 4) if int(k) >= 0 else k for k in tet.split()) + " ] } }\n"
+                 "Transform { translation 0 5 0 children Shape { geometry Box { } } }\n")
+    out = tmp_path / "two.png"
+    assert main(["render", str(f), "--out", str(out)]) == 0
+    assert "(3 convex shapes)" in capsys.readouterr().out  # two face-set parts and the box
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 5000
+    bad = tmp_path / "bad.wrl"
+    bad.write_text(VRML2 + "PROTO Wall [ ] { Box { } }\n")
+    assert main(["render", str(bad), "--out", str(tmp_path / "bad.png")]) == 2
+    assert "PROTO" in capsys.readouterr().err and not (tmp_path / "bad.png").exists()
