@@ -151,3 +151,28 @@ def test_render_draws_a_model_file_as_it_collides(tmp_path, capsys):
     bad.write_text(VRML2 + "PROTO Wall [ ] { Box { } }\n")
     assert main(["render", str(bad), "--out", str(tmp_path / "bad.png")]) == 2
     assert "PROTO" in capsys.readouterr().err and not (tmp_path / "bad.png").exists()
+
+
+def test_a_mesh_part_of_one_triangle_or_a_sliver_is_a_thin_solid_that_compiles(tmp_path):
+    """TIAGo's `arm_5.stl` holds lone triangles: each is a part of 3 points, which once ended in a traceback."""
+    from mjxplan.collision.checker import Checker
+    from mjxplan.scene import Obstacle, Robot, Scene, box
+    from mjxplan.spaces import Space
+
+    def facet(*pts):
+        return "facet normal 0 0 0\nouter loop\n" + "".join(f"vertex {x} {y} {z}\n" for x, y, z in pts) + "endloop\nendfacet\n"
+
+    a, b, c, d = (0, 0, 0), (0.2, 0, 0), (0, 0.2, 0), (0, 0, 0.2)
+    f = tmp_path / "parts.stl"
+    f.write_text("solid parts\n" + facet(a, c, b) + facet(a, b, d) + facet(a, d, c) + facet(b, c, d)
+                 + facet((1, 0, 0), (1.2, 0, 0), (1, 0.2, 0))           # a lone triangle
+                 + facet((2, 0, 0), (2.1, 0, 0), (2.2, 0, 0)) + "endsolid parts\n")  # a sliver: three points on a line
+    geoms = models.load_geoms(f)
+    assert len(geoms) == 3 and all(g.kind == "mesh" and len(g.vertices) >= 4 for g in geoms)
+    tri = next(g for g in geoms if np.isclose(g.vertices[:, 0].min(), 1))
+    assert np.ptp(tri.vertices[:, 2]) > 0  # thickened across its plane
+    sliver = next(g for g in geoms if np.isclose(g.vertices[:, 0].min(), 2))
+    assert np.linalg.matrix_rank(sliver.vertices - sliver.vertices.mean(0), tol=1e-9) == 3
+    robot = Robot("cube", geoms=(box((0.02, 0.02, 0.02)),), mobile="R2", base_pos=(0, 0, 0.01))
+    scene = Scene("parts", robot, (Obstacle("parts", tuple(geoms)),), Space("Rn", (-1, -1), (3, 3)), (-1, -1, -1), (3, 3, 1))
+    assert Checker(scene, backend="cpu").valid(np.array([[1.05, 0.05], [0.6, 0.6], [0.05, 0.05]])).tolist() == [False, True, False]

@@ -254,15 +254,19 @@ def thicken(v: np.ndarray) -> np.ndarray:
     """Give a flat point set a little thickness so that it has a convex volume.
 
     Kautham collides surfaces; MuJoCo needs convex solids. A planar face set
-    (a wall drawn as one polygon, say) gets a twin 0.1 % of its size away.
+    (a wall drawn as one polygon, say) gets a twin 0.1 % of its size away; a
+    line of points (a sliver triangle) or one point gets twins across it.
     """
     c = v - v.mean(0)
     _, s, vt = np.linalg.svd(c, full_matrices=False)
-    if len(v) >= 4 and s[-1] > 1e-9 * max(s[0], 1e-300):
+    tol = 1e-9 * max(s[0], 1e-300)
+    if len(v) >= 4 and s[-1] > tol:
         return v
     extent = float(np.ptp(v, axis=0).max()) or 1.0
-    n = vt[-1] if len(s) == 3 else np.cross(vt[0], vt[1] if len(vt) > 1 else [0, 0, 1.0])
-    return np.concatenate([v, v + 1e-3 * extent * n / np.linalg.norm(n)])
+    if len(s) == 3 and s[1] > tol:  # a plane: one twin along its normal
+        return np.concatenate([v, v + 1e-3 * extent * vt[-1]])
+    _, _, across = np.linalg.svd(np.vstack([c, np.zeros((3, 3))]))
+    return np.concatenate([v] + [v + 1e-3 * extent * d for d in (across[1:] if s[0] > 1e-300 else across)])
 
 
 def _roots(text: str, source: str) -> tuple[list[Node], bool]:

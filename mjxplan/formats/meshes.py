@@ -5,7 +5,6 @@ import io
 import logging
 import re
 import struct
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +29,7 @@ def load_geoms(path, source: str | None = None) -> list[Geom]:
     if kind == "inventor":
         geoms = [part for g in inventor.load(path) for part in _face_set_parts(g, path)]
     elif kind == "mesh":
-        geoms = [Geom("mesh", vertices=v, faces=f, name=f"{path.stem}{i}") for i, (v, f) in enumerate(_read_mesh(path))]
+        geoms = [_part(v, f, name=f"{path.stem}{i}") for i, (v, f) in enumerate(_read_mesh(path))]
     else:
         raise UserError(f"{source or path}: {path.name} is a {kind.upper()} model, not a mesh")
     if not geoms:
@@ -51,11 +50,14 @@ def _face_set_parts(g: Geom, path: Path) -> list[Geom]:
     parts = _split_parts(trimesh.Trimesh(g.vertices, g.faces, process=False), path)
     if len(parts) == 1:
         return [g]
-    out = []
-    for i, (v, f) in enumerate(parts):
-        t = inventor.thicken(v)  # a part may be one flat polygon
-        out.append(replace(g, vertices=t, faces=f if len(t) == len(v) else None, name=f"{g.name}_{i}"))
-    return _outside_hulls(out)
+    return _outside_hulls([_part(v, f, pos=g.pos, quat=g.quat, rgba=g.rgba, name=f"{g.name}_{i}")
+                           for i, (v, f) in enumerate(parts)])
+
+
+def _part(v: np.ndarray, f: np.ndarray, **kw) -> Geom:
+    """The mesh geom of one part; a flat one (one triangle, one polygon) thickened to a thin solid."""
+    t = inventor.thicken(v)
+    return Geom("mesh", vertices=t, faces=f if len(t) == len(v) else None, **kw)
 
 
 def _outside_hulls(geoms: list[Geom]) -> list[Geom]:
