@@ -21,15 +21,18 @@ def test_render_writes_png(tmp_path):
     assert out3.stat().st_size > 1000
 
 
-def test_bad_input_is_one_line_and_exit_2(tmp_path):
-    cases = [["render", "no_such_family"], ["render", "s2d", "blocks=99"], ["render", "s2d", "colour=3"],
-             ["render", str(tmp_path / "missing.xml")]]
-    for args in cases:
-        r = subprocess.run([sys.executable, "-m", "mjxplan.cli", *args, "--out", str(tmp_path / "x.png")],
-                           capture_output=True, text=True)
-        assert r.returncode == 2, (args, r.stderr)
-        lines = [ln for ln in r.stderr.splitlines() if ln.startswith("mjxplan")]
-        assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
+    out = ["--out", str(tmp_path / "x.png")]
+    # one case as a user meets it, in a process of its own; the others in this one (an exception escaping
+    # main would fail the test as surely as a traceback on stderr)
+    r = subprocess.run([sys.executable, "-m", "mjxplan.cli", "render", "no_such_family", *out],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert len([ln for ln in r.stderr.splitlines() if ln.startswith("mjxplan")]) == 1, r.stderr
+    for args in (["render", "s2d", "blocks=99"], ["render", "s2d", "colour=3"], ["render", str(tmp_path / "missing.xml")]):
+        assert main([*args, *out]) == 2, args
+        err = capsys.readouterr().err
+        assert len([ln for ln in err.splitlines() if ln.startswith("mjxplan")]) == 1 and "Traceback" not in err, err
     assert not (tmp_path / "x.png").exists()
 
 
