@@ -73,6 +73,10 @@ def test_coin_vrml_nodes_in_an_inventor_file_and_file_includes(tmp_path):
     assert cyl.rgba == pytest.approx((1.0, 0.7, 0.4, 0.7))
     assert cube.kind == "box" and np.allclose(cube.pos, 0)  # the Separator scoped the included file's transform
     assert models.sniff(tmp_path / "cover.wrl") == "inventor"
+    (tmp_path / "v1.wrl").write_text('#VRML V1.0 ascii\nSeparator { Translation { translation 0 0 7 } '
+                                     'WWWInline { name "cover.wrl" } }\n')
+    (inlined,) = inventor.load(tmp_path / "v1.wrl")  # VRML 1.0's WWWInline reads the file too
+    assert inlined.kind == "cylinder" and np.allclose(inlined.pos, (0, 0, 7))
 
 
 def test_a_vertex_property_field_and_triangle_strips_with_joins_make_one_part(tmp_path):

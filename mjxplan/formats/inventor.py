@@ -48,7 +48,7 @@ IGNORED = {
     "TextureCoordinate2", "TextureCoordinateBinding", "TextureCoordinateDefault", "Texture2", "Texture2Transform",
     "LightModel", "DirectionalLight", "PointLight", "SpotLight", "PerspectiveCamera", "OrthographicCamera",
     "Font", "Environment", "PickStyle", "IndexedLineSet", "LineSet", "PointSet", "AsciiText", "Text2", "Text3",
-    "WWWInline", "Callback", "EventCallback", "Background", "NavigationInfo", "Viewpoint", "FontStyle",
+    "Callback", "EventCallback", "Background", "NavigationInfo", "Viewpoint", "FontStyle",
 }
 # VRML 2.0's own nodes (read by `_walk_vrml2`); its Material and shapes are Inventor's (`SHARED`).
 VRML2_GROUPS = {"Transform", "Group", "Anchor", "Billboard", "Collision", "Switch", "LOD"}
