@@ -123,6 +123,7 @@ def test_a_vrml2_collision_mesh_in_a_urdf_loads_and_compiles(tmp_path):
     ('Inline { url "http://example.org/x.wrl" }', "only local files are read"),
     ('Inline { url "missing.wrl" }', "not a file beside"),
     ('Inline { url "self.wrl" }', "includes itself"),
+    ('Inline { url "../outside.wrl" }', "escapes the allowed folders"),
 ])
 def test_vrml_errors_are_one_line_naming_file_and_line(tmp_path, body, msg):
     f = tmp_path / "self.wrl"
@@ -180,3 +181,21 @@ def test_a_mesh_part_of_one_triangle_or_a_sliver_is_a_thin_solid_that_compiles(t
     robot = Robot("cube", geoms=(box((0.02, 0.02, 0.02)),), mobile="R2", base_pos=(0, 0, 0.01))
     scene = Scene("parts", robot, (Obstacle("parts", tuple(geoms)),), Space("Rn", (-1, -1), (3, 3)), (-1, -1, -1), (3, 3, 1))
     assert Checker(scene, backend="cpu").valid(np.array([[1.05, 0.05], [0.6, 0.6], [0.05, 0.05]])).tolist() == [False, True, False]
+
+
+def test_includes_reach_the_problem_model_roots_and_no_further(tmp_path):
+    """A robot's Inventor file may include a part from elsewhere under the model roots (as Kautham's models
+    folder is laid out), never a file outside them."""
+    models_dir = tmp_path / "models"
+    (models_dir / "parts").mkdir(parents=True)
+    (models_dir / "robots").mkdir()
+    (models_dir / "parts" / "cube.iv").write_text("#Inventor V2.1 ascii\nCube { width 0.2 height 0.2 depth 0.2 }\n")
+    hand = models_dir / "robots" / "hand.iv"
+    hand.write_text('#Inventor V2.1 ascii\nSeparator { Translation { translation 0 0 1 } File { name "../parts/cube.iv" } }\n')
+    urdf = models_dir / "robots" / "hand.urdf"
+    urdf.write_text('<?xml version="1.0"?><robot name="hand"><link name="base"><collision>'
+                    '<geometry><mesh filename="hand.iv"/></geometry></collision></link></robot>')
+    (g,) = models.load_model(urdf, roots=[models_dir]).geoms
+    assert g.kind == "box" and np.allclose(g.pos, (0, 0, 1))
+    with pytest.raises(UserError, match="escapes the allowed folders"):
+        models.load_model(urdf)  # the URDF's own folder alone: ../parts is outside it

@@ -39,6 +39,7 @@ import numpy as np
 from ..errors import UserError
 from ..rotations import axis_angle_quat, mat_to_quat, quat_axis_angle, quat_to_mat  # noqa: F401 (re-exported)
 from ..scene import IDENTITY, Geom
+from .mjcf_guard import check_inside
 from .scene_graph import Node, Parser
 
 HEADERS = ("#Inventor V2", "#VRML V1.0", "#VRML V2.0")
@@ -208,10 +209,10 @@ class _State:
 
 class _File:
     """What the walk knows of the file it is in: its name, dialect, folder and the files that include it."""
-    __slots__ = ("source", "vrml2", "folder", "including")
+    __slots__ = ("source", "vrml2", "folder", "including", "roots")
 
-    def __init__(self, source: str, vrml2: bool, folder: Path | None, including: tuple):
-        self.source, self.vrml2, self.folder, self.including = source, vrml2, folder, including
+    def __init__(self, source: str, vrml2: bool, folder: Path | None, including: tuple, roots=()):
+        self.source, self.vrml2, self.folder, self.including, self.roots = source, vrml2, folder, including, roots
 
 
 def _faces_from_index(idx: np.ndarray, nverts: int, node: Node, source: str) -> list[list[int]]:
@@ -283,13 +284,14 @@ def _roots(text: str, source: str) -> tuple[list[Node], bool]:
 def parse(text: str, source: str = "<inventor>", folder=None) -> list[Geom]:
     """Shapes of an Inventor 2.1 / VRML 1.0 / VRML 2.0 ASCII scene graph, in the file's frame.
 
-    `folder` resolves the files that ``File``, ``WWWInline`` and ``Inline`` nodes name."""
-    return _parse(text, source, None if folder is None else Path(folder), ())
+    `folder` resolves the files that ``File``, ``WWWInline`` and ``Inline`` nodes name (inside it only)."""
+    folder = None if folder is None else Path(folder)
+    return _parse(text, source, folder, (), [folder] if folder is not None else [])
 
 
-def _parse(text: str, source: str, folder: Path | None, including: tuple) -> list[Geom]:
+def _parse(text: str, source: str, folder: Path | None, including: tuple, allowed) -> list[Geom]:
     roots, vrml2 = _roots(text, source)
-    here = _File(source, vrml2, folder, including)
+    here = _File(source, vrml2, folder, including, list(allowed))
     out: list[Geom] = []
     st = _State(np.eye(4), None, np.zeros((0, 3)))
     for root in roots:
@@ -297,10 +299,11 @@ def _parse(text: str, source: str, folder: Path | None, including: tuple) -> lis
     return out
 
 
-def load(path) -> list[Geom]:
-    """Shapes of an Inventor or VRML file on disk (see `parse`)."""
+def load(path, roots=None) -> list[Geom]:
+    """Shapes of an Inventor or VRML file on disk (see `parse`); its includes must lie inside `roots`
+    (default: the file's own folder)."""
     path = Path(path)
-    return _parse(read_text(path), str(path), path.parent, (path.resolve(),))
+    return _parse(read_text(path), str(path), path.parent, (path.resolve(),), roots or [path.parent])
 
 
 MAX_INCLUDES = 16  # nested File/Inline levels
@@ -314,15 +317,18 @@ def _include(refs: list[str], node: Node, st: _State, out: list[Geom], here: _Fi
         raise UserError(f"{where} names no file")
     if here.folder is None:
         raise UserError(f"{where} names {refs[0]!r}; read the model from its file so that the name can be resolved")
-    local = [here.folder / r for r in refs if "://" not in r or r.startswith("file://")]
-    path = next((p for p in (Path(str(q).replace("file://", "")) for q in local) if p.is_file()), None)
+    names = [r[len("file://"):] if r.startswith("file://") else r for r in refs if "://" not in r or r.startswith("file://")]
+    if not names:
+        raise UserError(f"{where} names {refs[0]!r}: only local files are read")
+    # a model names files inside the allowed folders only (its own folder, or the problem's model roots)
+    found = [check_inside(here.folder / n, here.roots, here.source, f"line {node.line}: {node.type} {n!r}") for n in names]
+    path = next((p for p in found if p.is_file()), None)
     if path is None:
-        raise UserError(f"{where} names {refs[0]!r}, which is not a file beside {here.source} (only local files are read)")
-    path = path.resolve()
+        raise UserError(f"{where} names {names[0]!r}, which is not a file beside {here.source}")
     if path in here.including or len(here.including) >= MAX_INCLUDES:
         raise UserError(f"{where}: {path.name} includes itself, or files nest deeper than {MAX_INCLUDES} levels")
     roots, vrml2 = _roots(read_text(path), str(path))
-    there = _File(str(path), vrml2, path.parent, here.including + (path,))
+    there = _File(str(path), vrml2, path.parent, here.including + (path,), here.roots)
     for root in roots:
         _walk(root, st, out, there, set())
 

@@ -21,13 +21,13 @@ MESH_SUFFIXES = (".stl", ".obj", ".dae", ".ply", ".off", ".glb", ".gltf")
 MAX_SPLIT = 256  # a mesh with more connected parts than this is kept whole (a visual model, not a shape set)
 
 
-def load_geoms(path, source: str | None = None) -> list[Geom]:
+def load_geoms(path, source: str | None = None, roots=None) -> list[Geom]:
     """Shapes of a mesh file in the file's frame: Inventor primitives kept, other formats as meshes; each
     connected part of a mesh (an Inventor face set's too) is a shape of its own, since its hull collides."""
     path = Path(path)
     kind = sniff(path)
     if kind == "inventor":
-        geoms = [part for g in inventor.load(path) for part in _face_set_parts(g, path)]
+        geoms = [part for g in inventor.load(path, roots) for part in _face_set_parts(g, path)]
     elif kind == "mesh":
         geoms = [_part(v, f, name=f"{path.stem}{i}") for i, (v, f) in enumerate(_read_mesh(path))]
     else:

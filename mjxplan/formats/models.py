@@ -225,7 +225,7 @@ def prepare_urdf(path: Path, roots, scale: float = 1.0, inertials: str = "geomet
                 ms = _floats(shape, "scale", 3, [1, 1, 1], source)
                 S = np.diag([*(scale * ms), 1.0])
                 geoms = []
-                for g in load_geoms(file, source):
+                for g in load_geoms(file, source, roots):
                     M = T @ S @ rigid(g.pos, g.quat)
                     geoms.append(geom_from_affine(g.kind, g.size, M, vertices=g.vertices, faces=g.faces, rgba=g.rgba))
             else:
@@ -317,7 +317,7 @@ def _spec_from_file(path: Path, roots, scale: float, inertials: str = "geometric
                 mesh.file = ""
         return spec, assets, spec.modelname or path.stem
     # a bare mesh file: one rigid link
-    geoms = [_scaled(g, scale) for g in load_geoms(path, source)]
+    geoms = [_scaled(g, scale) for g in load_geoms(path, source, roots)]
     return None, geoms, path.stem
 
 
