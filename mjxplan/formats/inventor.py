@@ -187,6 +187,8 @@ def _floats(node: Node, field: str, n: int | None, default, source: str) -> np.n
         raise UserError(f"{source}: line {node.line}: {node.type}.{field} must be numbers, got {' '.join(vals)!r}") from None
     if n is not None and len(arr) < n:
         raise UserError(f"{source}: line {node.line}: {node.type}.{field} needs {n} numbers, got {len(arr)}")
+    if not np.all(np.isfinite(arr)):
+        raise UserError(f"{source}: line {node.line}: {node.type}.{field} holds a number that is not finite")
     return arr
 
 
