@@ -124,7 +124,7 @@ def test_a_vrml2_collision_mesh_in_a_urdf_loads_and_compiles(tmp_path):
     ('Inline { url "missing.wrl" }', "not a file beside"),
     ('Inline { url "self.wrl" }', "includes itself"),
     ('Inline { url "../outside.wrl" }', "escapes the allowed folders"),
-    ('Transform { translation nan 0 0 children Shape { geometry Box { } } }', "Transform.translation holds a number that is not finite"),
+    ('Transform { translation 1e400 0 0 children Shape { geometry Box { } } }', "Transform.translation holds a number that is not finite"),
 ])
 def test_vrml_errors_are_one_line_naming_file_and_line(tmp_path, body, msg):
     f = tmp_path / "self.wrl"
