@@ -119,3 +119,17 @@ def test_planner_parameters_must_be_finite():
         validate_config(ExpertConfig(params={"range": float("nan")}))
     with pytest.raises(UserError, match="range"):
         validate_config(ExpertConfig(params={"range": "inf"}))
+
+
+@pytest.mark.parametrize("name, text", [
+    ("nan.stl", "solid x\nfacet normal 0 0 0\nouter loop\nvertex 0 0 0\nvertex nan 0 0\nvertex 0 1 0\nendloop\n"
+                "endfacet\nendsolid x\n"),
+    ("inf.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1e400\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n"),
+    ("inf.wrl", "#VRML V2.0 utf8\nShape { geometry Sphere { radius 1e400 } }\n"),
+])
+def test_model_files_with_non_finite_numbers(name, text, tmp_path, capsys):
+    f = tmp_path / name
+    f.write_text(text)
+    assert cli.main(["render", str(f), "--out", str(tmp_path / "m.png")]) == 2
+    one_line_error(capsys, name, "not finite")
+    assert not (tmp_path / "m.png").exists()

@@ -110,6 +110,9 @@ def _read_mesh(path: Path) -> list[tuple[np.ndarray, np.ndarray]]:
         obj = trimesh.load(str(path), process=False)
     except Exception as e:  # trimesh raises many kinds of errors on bad files
         raise UserError(f"{path}: cannot read mesh: {str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
+    meshes = obj.geometry.values() if isinstance(obj, trimesh.Scene) else [obj]
+    if not all(np.all(np.isfinite(g.vertices)) for g in meshes if isinstance(g, trimesh.Trimesh)):
+        raise UserError(f"{path}: the mesh has vertices that are not finite numbers")
     parts = []
     if isinstance(obj, trimesh.Scene):
         for node in obj.graph.nodes_geometry:
