@@ -126,6 +126,11 @@ def test_planner_parameters_must_be_finite():
                 "endfacet\nendsolid x\n"),
     ("inf.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1e400\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n"),
     ("inf.wrl", "#VRML V2.0 utf8\nShape { geometry Sphere { radius 1e400 } }\n"),
+    ("rpy.urdf", '<?xml version="1.0"?><robot name="r"><link name="b"><collision><origin rpy="0 inf 0"/>'
+                 '<geometry><box size="1 1 1"/></geometry></collision></link></robot>'),
+    ("joint.urdf", '<?xml version="1.0"?><robot name="r"><link name="a"/><link name="b"><collision><geometry>'
+                   '<box size="1 1 1"/></geometry></collision></link><joint name="j" type="revolute"><parent link="a"/>'
+                   '<child link="b"/><origin xyz="0 nan 0"/><axis xyz="0 0 1"/><limit lower="-1" upper="1"/></joint></robot>'),
 ])
 def test_model_files_with_non_finite_numbers(name, text, tmp_path, capsys):
     f = tmp_path / name

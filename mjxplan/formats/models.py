@@ -75,21 +75,22 @@ def resolve_ref(ref: str, base: Path, roots, source: str, element: str) -> Path:
     return p
 
 
-def _floats(el, attr: str, n: int, default, source: str) -> np.ndarray:
+def _floats(el, attr: str, n: int, default, source: str, finite: bool = True) -> np.ndarray:
     raw = el.get(attr) if el is not None else None
     if raw is None:
         return np.asarray(default, dtype=float)
     from .urdf_inertials import parse_vector
 
-    fixed = parse_vector(raw, n)  # also rejoins a number broken across two lines
-    if fixed is not None:
-        return fixed
-    try:
-        vals = np.array([float(x) for x in raw.split()])
-    except ValueError:
-        raise UserError(f"{source}: line {el.sourceline}: <{el.tag} {attr}={raw!r}> is not {n} numbers") from None
+    vals = parse_vector(raw, n)  # also rejoins a number broken across two lines
+    if vals is None:
+        try:
+            vals = np.array([float(x) for x in raw.split()])
+        except ValueError:
+            raise UserError(f"{source}: line {el.sourceline}: <{el.tag} {attr}={raw!r}> is not {n} numbers") from None
     if len(vals) != n:
         raise UserError(f"{source}: line {el.sourceline}: <{el.tag} {attr}={raw!r}> needs {n} numbers")
+    if finite and not np.all(np.isfinite(vals)):
+        raise UserError(f"{source}: line {el.sourceline}: <{el.tag} {attr}={raw!r}> holds a number that is not finite")
     return vals
 
 
@@ -253,7 +254,8 @@ def prepare_urdf(path: Path, roots, scale: float = 1.0, inertials: str = "geomet
             k = scale if joint.get("type") == "prismatic" else 1.0
             for a in ("lower", "upper", "effort", "velocity"):
                 if limit.get(a) is not None:
-                    limit.set(a, _fmt((k if a in ("lower", "upper") else 1.0) * _floats(limit, a, 1, None, source)))
+                    lim = _floats(limit, a, 1, None, source, finite=a in ("lower", "upper"))  # no cap: inf
+                    limit.set(a, _fmt((k if a in ("lower", "upper") else 1.0) * lim))
     return etree.tostring(root, encoding="unicode"), assets, name
 
 
