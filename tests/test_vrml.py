@@ -121,6 +121,7 @@ def test_a_vrml2_collision_mesh_in_a_urdf_loads_and_compiles(tmp_path):
     ('Shape { geometry ElevationGrid { xDimension 2 zDimension 2 height [ 0 0 0 0 ] } }',
      "unsupported VRML 2.0 node 'ElevationGrid'"),
     ('Inline { url "http://example.org/x.wrl" }', "only local files are read"),
+    ('Shape { Box { } }', "Shape holds a Box node outside a field"),
     ('Inline { url "missing.wrl" }', "not a file beside"),
     ('Inline { url "self.wrl" }', "includes itself"),
     ('Inline { url "../outside.wrl" }', "escapes the allowed folders"),

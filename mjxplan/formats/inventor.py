@@ -336,7 +336,7 @@ def _include(refs: list[str], node: Node, st: _State, out: list[Geom], here: _Fi
 
 
 def _material(node: Node, st: _State, source: str) -> None:
-    if node.type in ("BaseColor", "VRMLBaseColor"):
+    if node.type == "BaseColor":
         col, alpha = _floats(node, "rgb", None, [0.8, 0.8, 0.8], source), 1.0
     else:
         col = _floats(node, "diffuseColor", None, [0.8, 0.8, 0.8], source)
@@ -370,8 +370,11 @@ def _walk_vrml2(t: str, node: Node, st: _State, out: list[Geom], here: _File, st
     """A VRML 2.0 node (or Coin's VRML-prefixed one inside an Inventor file): its children are fields."""
     source = here.source
     f = lambda field, n, default: _floats(node, field, n, default, source)  # noqa: E731
+    if node.children and t not in VRML2_GROUPS:  # a node written where a field's name belongs: never drop it
+        raise UserError(f"{source}: line {node.line}: {node.type} holds a {node.children[0].type} node outside a "
+                        f"field (VRML 2.0 names it, e.g. geometry {node.children[0].type} {{...}})")
     if t in VRML2_GROUPS:
-        kids = node.links.get("children", [])
+        kids = node.links.get("children", []) + node.children  # Coin may write a group's children inline
         if t == "Switch":
             which, choice = int(f("whichChoice", 1, [-1])[0]), node.links.get("choice", [])
             kids = [choice[which]] if 0 <= which < len(choice) else []
