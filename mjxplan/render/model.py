@@ -11,24 +11,18 @@ from pathlib import Path
 
 import numpy as np
 
-from ..formats.inventor import primitive_mesh, quat_to_mat
+from ..codecs.clouds import geom_mesh
+from ..rotations import quat_to_mat
 from ..scene import Geom
 
 
 def shape_mesh(g: Geom):
     """World-frame trimesh of what `g` collides as (a mesh geom: its convex hull); None for a plane."""
-    import trimesh
-
-    if g.kind == "plane":
-        return None
-    if g.kind == "mesh":
-        mesh = trimesh.convex.convex_hull(g.vertices)
-    else:
-        v, f = primitive_mesh(g.kind, g.size)
-        mesh = trimesh.Trimesh(v, f, process=False)
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = quat_to_mat(g.quat), g.pos
-    mesh.apply_transform(T)
+    mesh = geom_mesh(g)
+    if mesh is not None:
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = quat_to_mat(g.quat), g.pos
+        mesh.apply_transform(T)
     return mesh
 
 
