@@ -161,6 +161,27 @@ def test_inventor_dumps_round_trip_is_exact():
     assert np.allclose(np.sort(verts[ConvexHull(verts).vertices], 0), hull) or np.allclose(np.sort(verts, 0), hull)
 
 
+def test_written_mesh_geoms_read_back_one_to_one(tmp_path):
+    """A geom of several pieces (a triangle soup's grid cell: TIAGo's kitchen) collides as its hull; written
+    as that hull, it reads back as one geom, not as its pieces (the kitchen grew from 985 to 6,351 geoms)."""
+    tet = np.array([[0, 0, 0], [0.2, 0, 0], [0, 0.2, 0], [0, 0, 0.2]])
+    pieces = Geom("mesh", vertices=np.concatenate([tet, tet + 1]),
+                  faces=np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]] * 2) + np.repeat([0, 4], 4)[:, None])
+    f = tmp_path / "cell.iv"
+    f.write_text(inventor.dumps([pieces]))
+    (g,) = models.load_geoms(f)
+    from scipy.spatial import ConvexHull
+    assert np.isclose(ConvexHull(g.vertices).volume, ConvexHull(pieces.vertices).volume)
+
+
+def test_a_part_flat_to_float32_is_thickened():
+    """MuJoCo keeps mesh vertices in float32: a part 1e-8 of its size thick is flat to its hull, so it is
+    thickened like a flat one (the kitchen's round trip stopped at "coplanar vertices")."""
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 1e-8]])
+    t = inventor.thicken(v)
+    assert len(t) == 8 and np.ptp(t @ np.array([0, 0, 1.0])) >= 1e-4
+
+
 @needs_shared
 def test_every_kautham_inventor_model_parses():
     files = sorted(KMODELS.rglob("*.iv"))

@@ -262,7 +262,7 @@ def thicken(v: np.ndarray) -> np.ndarray:
     """
     c = v - v.mean(0)
     _, s, vt = np.linalg.svd(c, full_matrices=False)
-    tol = 1e-9 * max(s[0], 1e-300)
+    tol = 1e-5 * max(s[0], 1e-300)  # MuJoCo keeps mesh vertices in float32: thinner is flat to its hull
     if len(v) >= 4 and s[-1] > tol:
         return v
     extent = float(np.ptp(v, axis=0).max()) or 1.0
@@ -542,7 +542,7 @@ def _pose_lines(pos, quat, ind: str) -> list[str]:
 
 def dumps(geoms) -> str:
     """An Inventor 2.1 ASCII file holding `geoms`, one Separator each."""
-    from scipy.spatial import ConvexHull
+    from scipy.spatial import ConvexHull, QhullError
 
     lines = ["#Inventor V2.1 ascii", "", "Separator {"]
     for g in geoms:
@@ -566,11 +566,14 @@ def dumps(geoms) -> str:
         elif g.kind in ("mesh", "capsule"):
             if g.kind == "capsule":
                 v, fc = primitive_mesh("capsule", s)
-            else:
-                v, fc = g.vertices, g.faces
-                if fc is None:
-                    hull = ConvexHull(v)
-                    fc = hull.simplices
+            else:  # its hull, which is what collides: read back, one face set is one part, as written
+                try:
+                    hull = ConvexHull(g.vertices)
+                except QhullError:  # a flat point set: qhull's joggle still gives its outline's faces
+                    hull = ConvexHull(g.vertices, qhull_options="QJ")
+                keep = np.sort(hull.vertices)
+                v = g.vertices[keep]
+                fc = np.searchsorted(keep, hull.simplices)
             pts = ",\n".join(f"{ind}    {_r(a)} {_r(b)} {_r(c)}" for a, b, c in v)
             idx = ",\n".join(f"{ind}    {int(a)}, {int(b)}, {int(c)}, -1" for a, b, c in fc)
             lines += [f"{ind}Coordinate3 {{ point [", pts, f"{ind}] }}",
