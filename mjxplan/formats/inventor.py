@@ -213,7 +213,7 @@ class _File:
     """What the walk knows of the file it is in: its name, dialect, folder and the files that include it."""
     __slots__ = ("source", "vrml2", "folder", "including", "roots")
 
-    def __init__(self, source: str, vrml2: bool, folder: Path | None, including: tuple, roots=()):
+    def __init__(self, source: str, vrml2: bool, folder: Path | None, including: tuple, roots: list):
         self.source, self.vrml2, self.folder, self.including, self.roots = source, vrml2, folder, including, roots
 
 

@@ -32,10 +32,9 @@ def render_model(path, out, scale: float = 1.0) -> tuple[Path, int]:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     from ..formats.models import load_model
-    from .scene import save_figure
+    from .scene import _solid, save_figure
 
     model = load_model(path, scale=scale)
     meshes = [m for m in (shape_mesh(g) for g in model.geoms) if m is not None]
@@ -43,8 +42,7 @@ def render_model(path, out, scale: float = 1.0) -> tuple[Path, int]:
     ax = fig.add_subplot(111, projection="3d")
     colors = plt.get_cmap("tab20")
     for i, m in enumerate(meshes):
-        ax.add_collection3d(Poly3DCollection(m.vertices[m.faces], facecolor=colors(i % 20), edgecolor="0.25",
-                                             linewidths=0.15, alpha=0.55))
+        _solid(ax, m, facecolor=colors(i % 20), edgecolor="0.25", linewidths=0.15, alpha=0.55)
     pts = np.concatenate([m.vertices for m in meshes])
     lo, hi = pts.min(0), pts.max(0)
     pad = 0.05 * float(np.ptp(pts, axis=0).max() or 1.0)
