@@ -166,6 +166,29 @@ def test_the_event_stream_is_the_local_pools(cluster):
 
 @needs_ray
 @pytest.mark.slow
+def test_an_actor_slower_to_start_than_the_environments_still_reports_each(cluster):
+    import ray
+
+    from mjxplan.generation.executors import make_executor
+    from mjxplan.generation.ray_progress import Reporter
+
+    class SlowReporter(Reporter):
+        def __init__(self):
+            time.sleep(4.0)  # a loaded machine: every environment (about a second) ends before the actor is up
+            super().__init__()
+
+    pool = make_executor("ray", resolve(load_config(None, TINY + ["paths_per_env=200", "executor=ray"])), 1)
+    ray.kill(pool.reporter)
+    pool.reporter = ray.remote(SlowReporter).options(num_cpus=0).remote()
+    pool.progress_every = 0.0
+    events = list(pool.run([0, 1, 2]))
+    for env in range(3):  # each environment's reports reach the driver, all before its result
+        kinds = [e[0] for e in events if e[0] in ("progress", "done") and e[1] == env]
+        assert kinds[-1] == "done" and kinds.count("done") == 1 and len(kinds) > 1, (env, kinds)
+
+
+@needs_ray
+@pytest.mark.slow
 def test_a_local_run_resumes_on_ray_and_the_manifest_says_so(cluster, ref, tmp_path, monkeypatch):
     out = tmp_path / "mixed"
     monkeypatch.setenv("MJXPLAN_FAULT_CRASH_ENV", "1")  # the local pool loses environment 1

@@ -37,6 +37,7 @@ from .ray_progress import Reporter
 log = logging.getLogger("mjxplan")
 INSTALL = 'pip install -e ".[ray]" (or pip install "ray>=2.9")'
 PROGRESS_EVERY = 0.5  # seconds between a task's progress reports: the bar stays live, the actor idle
+SYNC_TIMEOUT = 60.0  # seconds a task or the driver waits on the reports actor (it may still be starting)
 
 
 def require_ray():
@@ -133,7 +134,15 @@ def plan_task(rcfg: ResolvedConfig, env: int, reporter, faults: dict, every: flo
             last[0] = now
             reporter.report.remote(env, stored, failures)
 
-    return plan_environment(rcfg, env, progress=progress)
+    result = plan_environment(rcfg, env, progress=progress)
+    if reporter is not None:  # the driver drains after the result: every report is in, never one after it
+        import ray
+
+        try:
+            ray.get(reporter.sync.remote(), timeout=SYNC_TIMEOUT)
+        except ray.exceptions.RayError as e:  # a lost actor or timeout loses progress lines, never the result
+            log.info("environment %d: progress reports not confirmed (%s)", env, type(e).__name__)
+    return result
 
 
 class RayExecutor:
@@ -160,6 +169,21 @@ class RayExecutor:
             fits.append(int(res.get("GPU", 0) // s.num_gpus))
         return max(1, min(fits))
 
+    def _reports(self, drain, after_result: bool):
+        """(reports, the drain still unanswered). Between results: what the actor holds if it has answered, never
+        waiting on it (it may still be starting). After a result: the ended task waited until the actor took its
+        reports, so a drain asked now holds them all; it is waited for, so they come before the "done"."""
+        ray = self.ray
+        drain = drain or self.reporter.drain.remote()
+        if not after_result:
+            return (ray.get(drain), None) if ray.wait([drain], timeout=0)[0] else ([], drain)
+        try:
+            events = ray.get(drain, timeout=SYNC_TIMEOUT)
+            return events + ray.get(self.reporter.drain.remote(), timeout=SYNC_TIMEOUT), None
+        except ray.exceptions.GetTimeoutError:
+            log.info("the progress actor did not answer within %.0f s", SYNC_TIMEOUT)
+            return [], None
+
     def run(self, envs):
         """Plan `envs`; yields ("ready", None), ("progress", env, stored, failures), ("done", env, result)
         and ("lost", env, reason)."""
@@ -178,17 +202,13 @@ class RayExecutor:
                     inflight[task.remote(rcfg_ref, env, reporter, faults, self.progress_every)] = env
                 finished, _ = ray.wait(list(inflight), num_returns=1, timeout=PROGRESS_EVERY)
                 if reporter is not None:
-                    drain = drain or reporter.drain.remote()
-                    if not ray.wait([drain], timeout=0)[0]:  # the actor is still starting: never wait on it
-                        events = []
-                    else:
-                        events, drain = ray.get(drain), None
+                    events, drain = self._reports(drain, after_result=bool(finished))
                     running = set(inflight.values())
                     for env, stored, failures in events:
                         if not ready_sent:
                             ready_sent = True
                             yield ("ready", None)
-                        if stored >= 0 and env in running:  # drop reports that arrive after the result
+                        if stored >= 0 and env in running:  # drop reports after the result (a task whose sync timed out)
                             yield ("progress", env, stored, failures)
                 for ref in finished:
                     env = inflight.pop(ref)

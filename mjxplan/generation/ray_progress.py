@@ -10,6 +10,9 @@ class Reporter:
     def report(self, env: int, stored: int, failures: int) -> None:
         self.events.append((env, stored, failures))
 
+    def sync(self) -> None:
+        """Nothing: a task waits on it so that its reports (one caller's calls run in order) are taken first."""
+
     def drain(self) -> list:
         out, self.events = self.events, []
         return out
