@@ -44,7 +44,6 @@ first, and the taskfile is written to a temporary name and renamed.
 """
 from __future__ import annotations
 
-import json
 import logging
 import os
 import re
@@ -452,17 +451,10 @@ def _resolve_object(obj: str, names: list[str] | None, where: str) -> str:
 # -- decoding a dataset environment -------------------------------------------
 def load_path_file(file, scene: Scene) -> np.ndarray:
     """Waypoints [T, d] of a path JSON ({"waypoints", "space", "names"}, as `mjxplan solve` writes)."""
+    from ..generation.dataset import read_json
+
     file = Path(file)
-    try:
-        data = json.loads(file.read_text())
-    except FileNotFoundError:
-        raise UserError(f"{file}: no such path file") from None
-    except json.JSONDecodeError as e:
-        raise UserError(f"{file}: invalid JSON ({e.msg} at line {e.lineno})") from None
-    except UnicodeDecodeError:
-        raise UserError(f"{file}: not a text file (a path JSON is expected)") from None
-    except OSError as e:
-        raise UserError(f"{file}: cannot read the path file ({e.strerror or e})") from None
+    data = read_json(file, "path file")
     if not isinstance(data, dict) or "waypoints" not in data:
         raise UserError(f"{file}: no \"waypoints\" field")
     s = scene.space
