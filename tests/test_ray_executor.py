@@ -166,7 +166,7 @@ def test_the_event_stream_is_the_local_pools(cluster):
 
 @needs_ray
 @pytest.mark.slow
-def test_an_actor_slower_to_start_than_the_environments_still_reports_each(cluster):
+def test_progress_survives_an_actor_slow_to_start_or_lost(cluster):
     import ray
 
     from mjxplan.generation.executors import make_executor
@@ -185,6 +185,8 @@ def test_an_actor_slower_to_start_than_the_environments_still_reports_each(clust
     for env in range(3):  # each environment's reports reach the driver, all before its result
         kinds = [e[0] for e in events if e[0] in ("progress", "done") and e[1] == env]
         assert kinds[-1] == "done" and kinds.count("done") == 1 and len(kinds) > 1, (env, kinds)
+    events = list(pool.run([0]))  # the first run killed its actor at the end: lost, the run goes on without it
+    assert [e[0] for e in events] == ["ready", "done"] and events[1][1] == 0
 
 
 @needs_ray

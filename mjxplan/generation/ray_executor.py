@@ -175,13 +175,13 @@ class RayExecutor:
         reports, so a drain asked now holds them all; it is waited for, so they come before the "done"."""
         ray = self.ray
         drain = drain or self.reporter.drain.remote()
-        if not after_result:
-            return (ray.get(drain), None) if ray.wait([drain], timeout=0)[0] else ([], drain)
         try:
+            if not after_result:
+                return (ray.get(drain), None) if ray.wait([drain], timeout=0)[0] else ([], drain)
             events = ray.get(drain, timeout=SYNC_TIMEOUT)
             return events + ray.get(self.reporter.drain.remote(), timeout=SYNC_TIMEOUT), None
-        except ray.exceptions.GetTimeoutError:
-            log.info("the progress actor did not answer within %.0f s", SYNC_TIMEOUT)
+        except ray.exceptions.RayError as e:  # a lost or silent actor costs progress lines, never the run
+            log.info("progress reports lost (%s)", type(e).__name__)
             return [], None
 
     def run(self, envs):
